@@ -1,0 +1,12 @@
+"""The soil-impact DEM engine: PFC3D's linear contact bond model on numba kernels.
+
+Layout (one idea per module): state (arrays), neighbours (cell + Verlet lists), contact
+(the law at one contact), walls (wall geometry), forces (the contact loops), clump (rigid
+bodies), integrate (law of motion, time step), energy (bookkeeping), engine (the cycle and
+its orchestration), io (HDF5 state and checkpoints).
+"""
+from .engine import BlowUpError, ContactParams, Simulation
+from .state import WALL_CYLINDER, WALL_DISC, WALL_PLANE, Model
+
+__all__ = ["BlowUpError", "ContactParams", "Simulation", "Model", "WALL_PLANE",
+           "WALL_CYLINDER", "WALL_DISC"]

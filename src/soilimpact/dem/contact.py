@@ -1,0 +1,148 @@
+"""PFC3D linear contact bond law (``linearcbond``) with viscous dashpots.
+
+One contact, no loops: every function here is a small pure njit function of scalars, so the
+law can be read (and tested) on its own and inlined into the force loops of ``forces.py``.
+
+Conventions (shared by ball-ball, ball-pebble and ball-wall contacts):
+- ``n`` is the unit normal pointing from piece 1 to piece 2; the overlap is positive when
+  the pieces interpenetrate.
+- ``vrel`` is the velocity of piece 2 relative to piece 1 *at the contact point*.
+- Returned forces act on piece 2; piece 1 receives the opposite force.
+
+PFC definitions followed (Itasca PFC 6/7 manual, ``linear`` and ``linearcbond``):
+- linear normal force Fn = kn * overlap (lin_mode 0, absolute); no tension unless bonded;
+- incremental shear force Fs <- Fs - ks * du_s, du_s the tangential relative displacement of
+  the step, the stored Fs first rotated into the current tangent plane;
+- Coulomb slip |Fs| <= fric * Fn on the linear part only (dashpot forces are separate);
+- dashpot F_d = -c * v with c = 2 beta sqrt(m_c k) per direction; dp_mode 0 full,
+  1 no normal tension from the dashpot, 2 no shear dashpot while sliding, 3 both;
+- bond: carries tension; breaks in tension when -Fn > cb_tenf (both forces set to 0); breaks
+  in shear when |Fs| > cb_shearf (forces kept, then the Coulomb/no-tension limits apply).
+  Strict inequalities: with cb_shearf = 0 any non-zero shear force breaks the bond, and a
+  bond under pure normal load survives (PFC's "zero strength" reading). ``shear_limited``
+  False reads cb_shearf = 0 as "no shear limit" instead (a sensitivity option).
+"""
+import math
+
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def ball_ball_stiffness(r1_m, r2_m, emod_Pa, ks_over_kn, kn_const=0.0, ks_const=0.0):
+    """PFC deformability method, 3D ball-ball: kn = A E*/L, A = pi rbar^2, rbar = min R, L = R1+R2.
+
+    ``kn_const`` > 0 replaces it by constant stiffnesses (the benchmark workloads' law).
+    """
+    if kn_const > 0.0:
+        return kn_const, ks_const
+    rbar = min(r1_m, r2_m)
+    kn = math.pi * rbar * rbar * emod_Pa / (r1_m + r2_m)
+    return kn, kn * ks_over_kn
+
+
+@njit(cache=True, inline="always")
+def ball_wall_stiffness(r_m, emod_Pa, ks_over_kn, kn_const=0.0, ks_const=0.0):
+    """PFC deformability method, ball-facet: rbar = L = R, so kn = pi R E*."""
+    if kn_const > 0.0:
+        return kn_const, ks_const
+    kn = math.pi * r_m * emod_Pa
+    return kn, kn * ks_over_kn
+
+
+@njit(cache=True, inline="always")
+def dashpot_coefficients(m_contact_kg, kn, ks, beta_n, beta_s, gamma_n=0.0):
+    """c = 2 beta sqrt(m_c k): beta is the fraction of critical damping of the contact's mass.
+
+    ``gamma_n`` (1/s) adds LAMMPS's mass-proportional normal dashpot c = m_c gamma_n (the
+    benchmark workloads' law; 0 in the study).
+    """
+    return (2.0 * beta_n * math.sqrt(m_contact_kg * kn) + m_contact_kg * gamma_n,
+            2.0 * beta_s * math.sqrt(m_contact_kg * ks))
+
+
+@njit(cache=True, inline="always")
+def rotate_shear(fsx, fsy, fsz, nx, ny, nz):
+    """Keep the stored shear force in the current tangent plane, magnitude preserved.
+
+    The contact plane turns with the pieces; projecting alone would shrink |Fs| by the
+    cosine of the turn each step, so the projection is rescaled (as LAMMPS and PFC do).
+    """
+    fsn = fsx * nx + fsy * ny + fsz * nz
+    px = fsx - fsn * nx
+    py = fsy - fsn * ny
+    pz = fsz - fsn * nz
+    old2 = fsx * fsx + fsy * fsy + fsz * fsz
+    new2 = px * px + py * py + pz * pz
+    if new2 > 0.0 and old2 > new2:
+        s = math.sqrt(old2 / new2)
+        px *= s
+        py *= s
+        pz *= s
+    return px, py, pz
+
+
+@njit(cache=True, inline="always")
+def linear_cbond(nx, ny, nz, overlap_m, vrx, vry, vrz, fsx, fsy, fsz, bonded,
+                 kn, ks, cn, cs, fric, dp_mode, tenf_N, shearf_N, shear_limited, dt_s):
+    """One step of the linear contact bond law at one contact.
+
+    Inputs: normal n (1 -> 2), overlap (> 0 compressive; may be < 0 only for a bonded
+    contact), relative contact velocity of 2 w.r.t. 1 (the step's velocity, so the shear
+    increment is vrel_t * dt), the stored shear force, bond flag, the contact's stiffnesses
+    and dashpot coefficients.
+
+    Returns (fn_lin, fsx, fsy, fsz, f_dash_n, fdx, fdy, fdz, bonded, d_slip_J, d_bond_J):
+    the linear normal force (scalar along n) and shear force on piece 2, the dashpot normal
+    scalar and shear vector, the new bond flag, and the energy dissipated this step by
+    Coulomb slip and by bond breakage.
+    """
+    vn = vrx * nx + vry * ny + vrz * nz            # > 0: pieces separating
+    vtx = vrx - vn * nx
+    vty = vry - vn * ny
+    vtz = vrz - vn * nz
+
+    fsx, fsy, fsz = rotate_shear(fsx, fsy, fsz, nx, ny, nz)
+    fn = kn * overlap_m
+    tx = fsx - ks * vtx * dt_s                     # trial shear force
+    ty = fsy - ks * vty * dt_s
+    tz = fsz - ks * vtz * dt_s
+    d_slip = 0.0
+    d_bond = 0.0
+
+    if bonded:
+        if fn < 0.0 and -fn > tenf_N:
+            # tensile failure: both forces to zero; their stored energy is released
+            d_bond = 0.5 * fn * fn / kn + 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
+            return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, d_bond
+        t_abs = math.sqrt(tx * tx + ty * ty + tz * tz)
+        if shear_limited and t_abs > shearf_N:
+            bonded = 0                              # shear failure: forces kept, limits below
+        else:
+            fsx, fsy, fsz = tx, ty, tz
+    if not bonded:
+        if fn <= 0.0:
+            # no tension and no friction without a bond
+            d_bond += 0.5 * fn * fn / kn + 0.5 * (tx * tx + ty * ty + tz * tz) / ks
+            fn = 0.0
+            fsx = fsy = fsz = 0.0
+        else:
+            t_abs = math.sqrt(tx * tx + ty * ty + tz * tz)
+            limit = fric * fn
+            if t_abs > limit:
+                s = limit / t_abs
+                fsx, fsy, fsz = tx * s, ty * s, tz * s
+                d_slip = limit * (t_abs - limit) / ks
+            else:
+                fsx, fsy, fsz = tx, ty, tz
+    sliding = (not bonded) and d_slip > 0.0
+
+    fdn = -cn * vn
+    if (dp_mode == 1 or dp_mode == 3) and (not bonded) and fn + fdn < 0.0:
+        fdn = -fn                                   # the dashpot may not pull the pieces together
+    if (dp_mode == 2 or dp_mode == 3) and sliding:
+        fdx = fdy = fdz = 0.0
+    else:
+        fdx = -cs * vtx
+        fdy = -cs * vty
+        fdz = -cs * vtz
+    return fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bonded, d_slip, d_bond

@@ -1,0 +1,311 @@
+"""One DEM cycle and the loop that runs it: neighbours -> forces -> law of motion.
+
+``advance`` (njit) runs up to ``n`` cycles without returning to Python and stops early when
+the Verlet list must be rebuilt or something blew up. ``Simulation`` (Python) orchestrates:
+it rebuilds neighbour lists (carrying contact histories), updates the automatic time step,
+evaluates stop conditions every ``check_every`` cycles, logs progress and writes checkpoints.
+"""
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from . import energy as en
+from .clump import bodies_kinetic_energy, integrate_bodies, place_pebbles
+from .forces import ERR_NONFINITE, ERR_OVERLAP, pair_forces, wall_forces
+from .integrate import (integrate_balls, integrate_walls, kinetic_energy,
+                        stiffness_timestep)
+from .neighbours import build_pairs, carry_history, max_displacement2
+
+log = logging.getLogger("soilimpact.dem")
+
+
+class BlowUpError(RuntimeError):
+    """The run went numerically wrong; the message names the step, time and balls."""
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """The contact model's parameters, SI, PFC semantics (see contact.py)."""
+    emod_Pa: float
+    ks_over_kn: float
+    fric: float
+    dp_nratio: float = 0.0
+    dp_sratio: float = 0.0
+    dp_mode: int = 0
+    cb_tenf_N: float = 0.0
+    cb_shearf_N: float = 0.0
+    shear_limited: bool = True
+    # benchmark-workload law only (0 in the study): constant stiffnesses, LAMMPS dashpot
+    kn_const_N_m: float = 0.0
+    ks_const_N_m: float = 0.0
+    gamma_n_per_s: float = 0.0
+
+    @classmethod
+    def from_config(cls, material):
+        """From the ``material`` section of the study config (see config/config.yaml)."""
+        kr = float(material["kratio"])
+        if material["kratio_definition"] == "kn_over_ks":
+            ks_over_kn = 1.0 / kr          # PFC: kratio = kn/ks
+        else:
+            ks_over_kn = kr
+        shear_limited = not (material["cb_shearf_N"] == 0
+                             and material["cb_shearf_zero_means"] == "no_limit")
+        return cls(emod_Pa=float(material["emod_Pa"]), ks_over_kn=ks_over_kn,
+                   fric=float(material["fric"]), dp_nratio=float(material["dp_nratio"]),
+                   dp_sratio=float(material["dp_sratio"]), dp_mode=int(material["dp_mode"]),
+                   cb_tenf_N=float(material["cb_tenf_N"]),
+                   cb_shearf_N=float(material["cb_shearf_N"]), shear_limited=shear_limited)
+
+
+@njit(cache=True)
+def advance(n, pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body,
+            offset, bpos, bvel, bquat, bangmom, bmass, binertia,
+            wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear,
+            pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos_ref, half_skin2,
+            emod, ks_over_kn, fric, beta_n, beta_s, dp_mode, tenf, shearf, shear_limited,
+            kn_const, ks_const, gamma_n, gravity, local_damping, dt, max_overlap_fraction,
+            energy, err):
+    """Run up to n cycles; returns (cycles done, rebuild needed)."""
+    for s in range(n):
+        force[:] = 0.0
+        torque[:] = 0.0
+        fmag[:] = 0.0
+        wforce[:] = 0.0
+        energy[en.E_STRAIN] = 0.0
+        pair_forces(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos, vel, angvel,
+                    radius, mass, force, torque, fmag, emod, ks_over_kn, fric, beta_n, beta_s,
+                    dp_mode, tenf, shearf, shear_limited, kn_const, ks_const, gamma_n, dt,
+                    max_overlap_fraction, energy, err)
+        if err[0] != 0:
+            return s, False
+        wall_forces(wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric,
+                    wforce, wshear, pos, vel, angvel, radius, mass, force, torque, fmag, emod,
+                    ks_over_kn, beta_n, beta_s, dp_mode, kn_const, ks_const, gamma_n, dt,
+                    max_overlap_fraction, energy, err)
+        if err[0] != 0:
+            return s, False
+        integrate_balls(pos, vel, angvel, force, torque, mass, inertia, fixed, body, gravity,
+                        local_damping, dt, energy, err)
+        if err[0] != 0:
+            return s, False
+        integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel, force,
+                         torque, body, offset, gravity, local_damping, dt, energy)
+        integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt)
+        if max_displacement2(pos, pos_ref) > half_skin2:
+            return s + 1, True
+    return n, False
+
+
+class Simulation:
+    """A model, its contact parameters and the run controls.
+
+    gravity_m_s2: vector; local_damping: alpha (0 for dynamic stages); timestep_safety:
+    dt = safety * stiffness_timestep (recomputed at each neighbour rebuild) unless dt_s is
+    given; skin_m: Verlet skin; max_overlap_fraction: blow-up guard. energy and
+    restore_dt_s resume a saved run (io.load_state) without recomputing anything.
+    """
+
+    def __init__(self, model, params, gravity_m_s2=(0.0, 0.0, 0.0), local_damping=0.0,
+                 timestep_safety=0.8, skin_m=2e-4, max_overlap_fraction=0.5, dt_s=None,
+                 energy=None, restore_dt_s=None):
+        self.model = model
+        self.params = params
+        self.gravity = np.asarray(gravity_m_s2, np.float64).reshape(3).copy()
+        self.local_damping = float(local_damping)
+        self.timestep_safety = float(timestep_safety)
+        self.skin_m = float(skin_m)
+        self.max_overlap_fraction = float(max_overlap_fraction)
+        self.fixed_dt = dt_s
+        self.dt_s = float(dt_s) if dt_s is not None else 0.0
+        self.energy = en.new_energy() if energy is None else np.asarray(energy, np.float64)
+        self.err = np.zeros(3, np.int64)
+        self.fmag = np.zeros(model.n_balls)
+        self.n_rebuilds = 0
+        self.lost_bonds = 0
+        if model.pos_ref_m.shape[0] != model.n_balls or np.isinf(model.pos_ref_m).any():
+            self.rebuild()
+        elif restore_dt_s is not None:
+            self.dt_s = float(restore_dt_s)
+        else:
+            self.update_timestep()
+
+    # ---------------------------------------------------------------- neighbours, dt
+    def rebuild(self):
+        m = self.model
+        if self.fmag.shape[0] != m.n_balls:
+            self.fmag = np.zeros(m.n_balls)
+        new_i, new_j = build_pairs(m.pos_m, m.radius_m, m.body, m.fixed, self.skin_m)
+        shear, fn, bonded, lost = carry_history(m.pair_i, m.pair_j, m.pair_shear_N,
+                                                m.pair_fn_N, m.pair_bonded, new_i, new_j,
+                                                m.n_balls)
+        if lost:
+            log.warning("%d bonded pairs separated beyond the Verlet skin: counted broken", lost)
+            self.lost_bonds += lost
+        m.pair_i, m.pair_j = new_i, new_j
+        m.pair_shear_N, m.pair_fn_N, m.pair_bonded = shear, fn, bonded
+        m.pos_ref_m = m.pos_m.copy()
+        self.n_rebuilds += 1
+        self.update_timestep()
+
+    def update_timestep(self):
+        if self.fixed_dt is not None:
+            self.dt_s = float(self.fixed_dt)
+            return
+        m, p = self.model, self.params
+        dt = stiffness_timestep(m.pair_i, m.pair_j, m.pos_m, m.radius_m, m.mass_kg,
+                                m.inertia_kg_m2, m.body, m.fixed, m.bpos_m, m.bmass_kg,
+                                m.binertia_kg_m2, m.wkind, m.wactive, p.emod_Pa, p.ks_over_kn,
+                                p.dp_nratio, p.dp_sratio, p.kn_const_N_m, p.ks_const_N_m)
+        self.dt_s = self.timestep_safety * dt
+
+    # ---------------------------------------------------------------- stepping
+    def _advance(self, n):
+        m, p = self.model, self.params
+        return advance(
+            n, m.pos_m, m.vel_m_s, m.angvel_rad_s, m.force_N, m.torque_N_m, self.fmag,
+            m.radius_m, m.mass_kg, m.inertia_kg_m2, m.fixed, m.body, m.offset_body_m,
+            m.bpos_m, m.bvel_m_s, m.bquat, m.bangmom_kg_m2_s, m.bmass_kg, m.binertia_kg_m2,
+            m.wkind, m.wpoint_m, m.wdir, m.wradius_m, m.wextent_m, m.wvel_m_s, m.wmass_kg,
+            m.wactive, m.wfric, m.wforce_N, m.wshear_N,
+            m.pair_i, m.pair_j, m.pair_shear_N, m.pair_fn_N, m.pair_bonded, m.pos_ref_m,
+            (0.5 * self.skin_m) ** 2,
+            p.emod_Pa, p.ks_over_kn, p.fric, p.dp_nratio, p.dp_sratio, p.dp_mode, p.cb_tenf_N,
+            p.cb_shearf_N, p.shear_limited, p.kn_const_N_m, p.ks_const_N_m, p.gamma_n_per_s,
+            self.gravity, self.local_damping, self.dt_s,
+            self.max_overlap_fraction, self.energy, self.err)
+
+    def cycle(self, n):
+        """Run exactly n cycles (rebuilding neighbours as needed)."""
+        m = self.model
+        left = int(n)
+        while left > 0:
+            done, need = self._advance(left)
+            # time and step advance by the cycles actually done, also on a blow-up
+            m.step += int(done)
+            m.time_s += done * self.dt_s
+            if self.err[0] != 0:
+                self._raise_blowup()
+            left -= int(done)
+            if need:
+                self.rebuild()
+        self.energy[en.E_KINETIC] = self.kinetic_energy()
+
+    def _raise_blowup(self):
+        m = self.model
+        code, i, j = (int(x) for x in self.err)
+        ids = [int(m.ball_id[i])]
+        if j >= 0 and j != i:
+            ids.append(int(m.ball_id[j]))
+        if code == ERR_OVERLAP:
+            what = (f"overlap beyond {self.max_overlap_fraction} of the smaller radius "
+                    f"between ball ids {ids}" + (f" and wall {-1 - j}" if j < 0 else ""))
+        elif code == ERR_NONFINITE:
+            what = f"non-finite velocity of ball id {ids[0]}"
+        else:
+            what = f"error code {code} at ball ids {ids}"
+        self.err[:] = 0
+        raise BlowUpError(f"numerical blow-up at step {m.step}, time {m.time_s:.9g} s "
+                          f"(dt {self.dt_s:.3g} s): {what}")
+
+    def run(self, max_steps, stop=None, check_every=1000, progress=None, checkpoint=None,
+            label="run"):
+        """Cycle until ``stop(sim)`` is true (checked every ``check_every`` cycles) or
+        ``max_steps`` cycles have run. Returns True when stopped by the condition.
+
+        progress: seconds between progress log lines (None: silent);
+        checkpoint: (every_steps, callable(sim)) or None.
+        """
+        start_step = self.model.step
+        t0 = time.perf_counter()
+        last_log = t0
+        next_ckpt = None
+        if checkpoint is not None:
+            next_ckpt = start_step + checkpoint[0]
+        while True:
+            done = self.model.step - start_step
+            if stop is not None and stop(self):
+                return True
+            if done >= max_steps:
+                return False
+            n = min(check_every, max_steps - done)
+            if next_ckpt is not None:
+                n = min(n, max(next_ckpt - self.model.step, 1))
+            self.cycle(n)
+            now = time.perf_counter()
+            if next_ckpt is not None and self.model.step >= next_ckpt:
+                checkpoint[1](self)
+                next_ckpt = self.model.step + checkpoint[0]
+            if progress is not None and now - last_log >= progress:
+                last_log = now
+                rate = (self.model.step - start_step) / max(now - t0, 1e-9)
+                eta = (max_steps - (self.model.step - start_step)) / max(rate, 1e-9)
+                log.info("%s: step %d, t = %.6g s, dt = %.3g s, %.0f steps/s, "
+                         "%.3g particle-steps/s, ETA at most %.0f s", label, self.model.step,
+                         self.model.time_s, self.dt_s, rate, rate * self.model.n_balls, eta)
+
+    # ---------------------------------------------------------------- measures
+    def kinetic_energy(self):
+        m = self.model
+        e = kinetic_energy(m.vel_m_s, m.angvel_rad_s, m.mass_kg, m.inertia_kg_m2, m.body,
+                           m.fixed)
+        e += bodies_kinetic_energy(m.bvel_m_s, m.bquat, m.bangmom_kg_m2_s, m.bmass_kg,
+                                   m.binertia_kg_m2)
+        for w in range(m.n_walls):
+            if m.wmass_kg[w] > 0 and m.wactive[w]:
+                e += 0.5 * m.wmass_kg[w] * float(m.wvel_m_s[w] @ m.wvel_m_s[w])
+        return e
+
+    def unbalanced(self):
+        """PFC-style unbalanced-force measures of the free balls from the last cycle.
+
+        Returns (aratio, max_unbalanced_N, mean_unbalanced_N): aratio = mean |F_unbal| /
+        mean applied force, the applied force of a ball being the sum of its contact-force
+        magnitudes plus its weight (dimensionless, as PFC's ``solve ratio-average``).
+        """
+        m = self.model
+        free = (m.body < 0) & (m.fixed == 0)
+        if not free.any():
+            return 0.0, 0.0, 0.0
+        weight = m.mass_kg[free, None] * self.gravity[None, :]
+        unbal = np.linalg.norm(m.force_N[free] + weight, axis=1)
+        applied = self.fmag[free] + np.linalg.norm(weight, axis=1)
+        mean_applied = applied.mean()
+        ratio = unbal.mean() / mean_applied if mean_applied > 0 else 0.0
+        return float(ratio), float(unbal.max()), float(unbal.mean())
+
+    def install_bonds(self, gap_m=0.0):
+        """Bond every ball-ball contact with gap <= gap_m (PFC ``contact method bond gap``)."""
+        m = self.model
+        if gap_m >= self.skin_m:
+            raise ValueError(f"bond gap {gap_m} m must be below the Verlet skin {self.skin_m} m")
+        d = np.linalg.norm(m.pos_m[m.pair_j] - m.pos_m[m.pair_i], axis=1)
+        gap = d - m.radius_m[m.pair_i] - m.radius_m[m.pair_j]
+        sel = gap <= gap_m
+        m.pair_bonded[sel] = 1
+        return int(sel.sum())
+
+    def unbond_all(self):
+        self.model.pair_bonded[:] = 0
+
+    def contact_count(self):
+        """Active ball-ball contacts (overlapping or bonded), per ball and in total."""
+        m = self.model
+        d = np.linalg.norm(m.pos_m[m.pair_j] - m.pos_m[m.pair_i], axis=1)
+        act = (d < m.radius_m[m.pair_i] + m.radius_m[m.pair_j]) | (m.pair_bonded > 0)
+        per_ball = np.bincount(m.pair_i[act], minlength=m.n_balls) + \
+            np.bincount(m.pair_j[act], minlength=m.n_balls)
+        return per_ball, int(act.sum())
+
+    def place_pebbles(self):
+        """Re-place pebbles after a clump was moved by hand (set-up)."""
+        m = self.model
+        place_pebbles(m.bpos_m, m.bvel_m_s, m.bquat, m.bangmom_kg_m2_s, m.binertia_kg_m2,
+                      m.pos_m, m.vel_m_s, m.angvel_rad_s, m.body, m.offset_body_m)
+
+    def energy_dict(self):
+        d = en.as_dict(self.energy)
+        return d

@@ -1,0 +1,148 @@
+"""Law of motion: PFC-like central differences (leapfrog), local damping, time step.
+
+Velocities live at half steps: v(t + dt/2) = v(t - dt/2) + (F(t)/m + g) dt, then
+x(t + dt) = x(t) + v(t + dt/2) dt; spins likewise with the torque and the sphere's moment of
+inertia. Local (non-viscous) damping, Cundall's form used by PFC, adds per degree of freedom
+F_d = -alpha |F| sign(v); it is meant for quasi-static stages only.
+
+Fixed balls keep their velocity and spin (a prescribed motion; zero for a support) and the
+work their supports do is booked. Pebbles are skipped here: their clump moves them.
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from .contact import ball_ball_stiffness, ball_wall_stiffness
+from .forces import ERR_NONFINITE
+
+
+@njit(cache=True)
+def integrate_balls(pos, vel, angvel, force, torque, mass, inertia, fixed, body, gravity,
+                    local_damping, dt, energy, err):
+    e_grav = 0.0
+    e_local = 0.0
+    e_fixed = 0.0
+    for i in range(pos.shape[0]):
+        if body[i] >= 0:
+            continue
+        if fixed[i]:
+            e_fixed -= (force[i, 0] * vel[i, 0] + force[i, 1] * vel[i, 1]
+                        + force[i, 2] * vel[i, 2]) * dt
+            e_fixed -= (torque[i, 0] * angvel[i, 0] + torque[i, 1] * angvel[i, 1]
+                        + torque[i, 2] * angvel[i, 2]) * dt
+            for k in range(3):
+                pos[i, k] += vel[i, k] * dt
+            continue
+        m = mass[i]
+        inv_m = 1.0 / m
+        inv_i = 1.0 / inertia[i]
+        for k in range(3):
+            f = force[i, k] + m * gravity[k]
+            v = vel[i, k]
+            if local_damping > 0.0 and v != 0.0:
+                fd = -local_damping * abs(f) * (1.0 if v > 0.0 else -1.0)
+                e_local -= fd * v * dt
+                f += fd
+            v += f * inv_m * dt
+            e_grav += m * gravity[k] * v * dt
+            vel[i, k] = v
+            pos[i, k] += v * dt
+            t = torque[i, k]
+            w = angvel[i, k]
+            if local_damping > 0.0 and w != 0.0:
+                td = -local_damping * abs(t) * (1.0 if w > 0.0 else -1.0)
+                e_local -= td * w * dt
+                t += td
+            angvel[i, k] = w + t * inv_i * dt
+        if not (math.isfinite(vel[i, 0]) and math.isfinite(vel[i, 1])
+                and math.isfinite(vel[i, 2])):
+            err[0] = ERR_NONFINITE
+            err[1] = i
+            err[2] = i
+    energy[5] += e_local
+    energy[7] += e_grav
+    energy[8] += e_fixed
+
+
+@njit(cache=True)
+def integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt):
+    """Driven walls move at their velocity; walls with mass are free rigid translators."""
+    for w in range(wpoint.shape[0]):
+        if not wactive[w]:
+            continue
+        if wmass[w] > 0.0:
+            for k in range(3):
+                wvel[w, k] += (wforce[w, k] / wmass[w] + gravity[k]) * dt
+        for k in range(3):
+            wpoint[w, k] += wvel[w, k] * dt
+
+
+@njit(cache=True)
+def kinetic_energy(vel, angvel, mass, inertia, body, fixed):
+    e = 0.0
+    for i in range(vel.shape[0]):
+        if body[i] >= 0:
+            continue
+        e += 0.5 * mass[i] * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+        e += 0.5 * inertia[i] * (angvel[i, 0] ** 2 + angvel[i, 1] ** 2 + angvel[i, 2] ** 2)
+    return e
+
+
+@njit(cache=True)
+def stiffness_timestep(pair_i, pair_j, pos, radius, mass, inertia, body, fixed, bpos, bmass,
+                       binertia, wkind, wactive, emod, ks_over_kn, beta_n, beta_s,
+                       kn_const=0.0, ks_const=0.0):
+    """Largest stable step sqrt(m / k) over all bodies, PFC style, before the safety factor.
+
+    k sums, per body, kn + ks of its current (and just-touching) contacts; the rotational
+    stiffness sums ks a^2 with a the lever arm. Dashpots inflate the stiffness by
+    1 / (sqrt(1 + beta^2) - beta)^2 (Itasca's rule). Every ball also counts one wall contact
+    (a wall it may touch, or the first new contact), so free flight never yields an
+    unbounded step.
+    """
+    n = pos.shape[0]
+    fn_ = 1.0 / (math.sqrt(1.0 + beta_n * beta_n) - beta_n) ** 2
+    fs_ = 1.0 / (math.sqrt(1.0 + beta_s * beta_s) - beta_s) ** 2
+    kt = np.zeros(n)
+    kr = np.zeros(n)
+    for p in range(pair_i.shape[0]):
+        i = pair_i[p]
+        j = pair_j[p]
+        d = math.sqrt((pos[j, 0] - pos[i, 0]) ** 2 + (pos[j, 1] - pos[i, 1]) ** 2
+                      + (pos[j, 2] - pos[i, 2]) ** 2)
+        if d > radius[i] + radius[j]:
+            continue
+        kn, ks = ball_ball_stiffness(radius[i], radius[j], emod, ks_over_kn, kn_const, ks_const)
+        k = kn * fn_ + ks * fs_
+        kt[i] += k
+        kt[j] += k
+        kr[i] += ks * fs_ * radius[i] ** 2
+        kr[j] += ks * fs_ * radius[j] ** 2
+    nb = bmass.shape[0]
+    bk = np.zeros(nb)
+    br = np.zeros(nb)
+    dt = np.inf
+    for i in range(n):
+        knw, ksw = ball_wall_stiffness(radius[i], emod, ks_over_kn, kn_const, ks_const)
+        kw = knw * fn_ + ksw * fs_
+        if body[i] >= 0:
+            b = body[i]
+            arm2 = ((pos[i, 0] - bpos[b, 0]) ** 2 + (pos[i, 1] - bpos[b, 1]) ** 2
+                    + (pos[i, 2] - bpos[b, 2]) ** 2) + radius[i] ** 2
+            bk[b] += kt[i]
+            br[b] += kt[i] * arm2
+            continue
+        if fixed[i]:
+            continue
+        # one wall contact's worth on top: covers a wall contact or the first new contact
+        k = kt[i] + kw
+        krot = kr[i] + ksw * fs_ * radius[i] ** 2
+        dt = min(dt, math.sqrt(mass[i] / k), math.sqrt(inertia[i] / krot))
+    for b in range(nb):
+        if bk[b] > 0.0:
+            dt = min(dt, math.sqrt(bmass[b] / bk[b]))
+            imin = min(binertia[b, 0], binertia[b, 1], binertia[b, 2])
+            if imin > 0.0 and br[b] > 0.0:
+                dt = min(dt, math.sqrt(imin / br[b]))
+    return dt
