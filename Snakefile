@@ -1,0 +1,44 @@
+# Soil column under impact: Duncan-Chang theory (Jianqiu et al. 2024) against DEM.
+# Study description: README.md and STUDY.md. Run: snakemake --cores all
+# Targets are listed in `rule all`; each stage lives in workflow/rules/<stage>.smk.
+
+import os
+
+from snakemake.exceptions import WorkflowError
+from snakemake.utils import validate
+
+configfile: "config/config.yaml"
+
+try:
+    from soilimpact.config import ConfigError, check_consistency, validate_schema
+except ImportError as err:
+    raise WorkflowError(
+        f"the soilimpact package is not importable ({err}); install it with "
+        "`pip install -r environment.txt` from the repository root"
+    )
+
+# Validate before any job is planned. Our own schema pass comes first because its
+# messages are one line per problem, starting with the dotted key (column.length_mm: ...);
+# Snakemake's `validate` then checks the same schema (and would fill defaults), and
+# check_consistency covers what the schema cannot (balls vs mould, unique velocities, ...).
+CONFIG_SCHEMA = "workflow/schemas/config.schema.yaml"
+try:
+    validate_schema(config, os.path.join(workflow.basedir, CONFIG_SCHEMA))
+    validate(config, CONFIG_SCHEMA)
+    check_consistency(config)
+except ConfigError as err:
+    raise WorkflowError(f"configuration error, nothing was run:\n{err}")
+
+wildcard_constraints:
+    v=r"\d+(\.\d+)?",
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/theory.smk"
+# Other stages add their include here (packing.smk, impact.smk, figures.smk), each with
+# its targets added to `rule all` below.
+
+
+rule all:
+    default_target: True
+    input:
+        THEORY_TARGETS,

@@ -1,0 +1,84 @@
+# REDUCED CONFIGURATION for CI and quick checks -- NOT the paper's study.
+# A copy of config/config.yaml (same keys, same physics) on a smaller column so that the
+# whole workflow runs in minutes: `snakemake --cores 2 --configfile config/ci.yaml`.
+# Changed from config.yaml (everything else is identical):
+#   outdir                     results_ci (never mixes with the study's results/)
+#   column.length_mm 150 -> 40, column.radius_mm 10 -> 6
+#   column.n_balls 5225 -> 505: (1 - 0.38) pi 6^2 40 mm^3 / (4/3 pi E[r^3]) with
+#       E[r^3] = r_min^3 (1.3^4 - 1)/(4 * 0.3) gives r_min = 0.950 mm, as in the full column
+#       (0.952 mm), so grains and the mould-width/grain ratio stay comparable
+#   impact.impactor_radius_mm 40 -> 20, impact.impactor_n_pebbles 4319 -> 600
+#   impact.impactor_mass_kg 0.085 -> 0.00814: keeps the paper's impactor mass = column
+#       mass (Table 2: 0.085 kg each); column mass = 1800 kg/m^3 * pi 6^2 40 mm^3
+#   settling.max_steps 3000000 -> 300000, settling.rest_steps 20000 -> 5000
+# The DEM developers may tune these further; keep this header in step.
+
+outdir: results_ci              # REDUCED run: outputs apart from results/
+seed: 20240626                  # packing RNG seed (replicate r uses seed + r)
+replicates: 1                   # packings per study (issue 8 ensembles)
+velocities_m_s: [1, 2, 3, 4, 5] # impact velocities v0 (paper §3.2, Table 1)
+
+theory:
+  # Paper convention (paper §2.3): numbers used as written, v in m/s -> reproduces Table 1.
+  paper_a: 0.11                 # Duncan-Chang a (Eq. 7), as printed
+  paper_b: 0.17                 # Duncan-Chang b (Eq. 7), as printed
+  paper_rho: 1.8                # "1.8 g/mm^3" (paper §2.3), used as the number 1.8
+  # Consistent SI reading (STUDY §1 unit audit): a, b in 1/MPa as printed -> 1/Pa.
+  si_a_per_Pa: 1.1e-7           # 0.11 MPa^-1 = 1/E_i
+  si_b_per_Pa: 1.7e-7           # 0.17 MPa^-1 = 1/(sigma1-sigma3)_ult
+  si_rho_kg_m3: 1800.0          # bulk density (Table 2)
+  curve_v_max_m_s: 6.0          # Fig. 2 abscissa range
+
+column:                         # soil sample (paper Table 2, STUDY §2)
+  length_mm: 40.0               # REDUCED (paper Table 2: 150)
+  radius_mm: 6.0                # REDUCED (paper Table 2: 10), mould radius
+  bulk_density_kg_m3: 1800.0    # Table 2 -> column mass 0.0848 kg
+  n_balls: 505                  # REDUCED (paper §3.1: 5225), r_min 0.950 mm as in the full column
+  generation_porosity: 0.30     # Table 2: porosity of each freshly generated layer (PFC distribute)
+  relaxed_porosity_guess: 0.38  # used to size radii so 5225 relaxed balls fill the mould (STUDY §2)
+  radius_ratio: 1.3             # r_max / r_min, radii uniform in [r_min, 1.3 r_min] (STUDY §2)
+  n_layers: 5                   # paper §3.1 five layers
+  undercompaction_first: 0.10   # U_1 of Ladd (1978): first layer under-compacted by 10 %
+  undercompaction_last: 0.0     # U_N
+  source: generate              # generate | file (import a packing `x y z r` in metres)
+  source_file: ""               # path of the imported packing when source = file
+
+material:                       # contact model, paper Table 3 in PFC3D semantics (STUDY §2)
+  # (write exponents with a sign: YAML 1.1, as read by PyYAML and Snakemake, takes 1.0e8 for text)
+  emod_Pa: 1.0e+8               # Table 3 emod = 100, read as 100 MPa (effective modulus E*)
+  kratio: 0.01                  # Table 3 kratio
+  kratio_definition: kn_over_ks # PFC: kratio = kn/ks, so ks = 100 kn; alternative ks_over_kn
+  fric: 0.02                    # Table 3 fric (ball-ball, ball-pebble)
+  wall_fric: 0.0                # mould / floor friction (paper silent; frictionless mould)
+  dp_nratio: 0.2                # Table 3 dpn, normal critical damping ratio
+  dp_sratio: 0.01               # Table 3 dps, shear critical damping ratio
+  dp_mode: 0                    # PFC dp_mode 0: full dashpots, always active
+  cb_tenf_N: 0.01               # Table 3 cbtenf, bond tensile strength (force)
+  cb_shearf_N: 0.0              # Table 3 cbshearf, bond shear strength (force)
+  cb_shearf_zero_means: no_strength # PFC: 0 = any shear breaks the bond; alternative no_limit
+  bond_gap_mm: 0.0              # bonds installed at contacts with gap <= this (PFC default 0)
+
+dem:                            # numerical controls (not in the paper)
+  timestep_safety: 0.8          # dt = safety * min_i sqrt(m_i / k_i) (PFC-like automatic step)
+  verlet_skin_mm: 0.2           # neighbour list skin; rebuilt when a ball moved > skin/2
+  checkpoint_interval_steps: 200000 # HDF5 checkpoint of long runs
+  progress_interval_s: 10.0     # progress line (step, time, rate, ETA) in the rule log
+  max_overlap_fraction: 0.5     # blow-up guard: overlap > this * smaller radius aborts
+
+settling:                       # protocol step 2 (STUDY §3)
+  gravity_m_s2: 9.81
+  local_damping: 0.7            # local (non-viscous) damping, quasi-static stages only
+  aratio_target: 1.0e-5         # PFC solve aratio (dimensionless)
+  max_steps: 300000             # REDUCED (3000000); stop with an error if not reached
+  rest_steps: 5000              # REDUCED (20000); step 3: rest after bonding and mould removal
+
+impact:                         # protocol step 4 (STUDY §3)
+  impactor_shape: clump         # clump (paper) | flat (exact rigid disc face)
+  impactor_radius_mm: 20.0      # REDUCED (paper Table 2: 40)
+  impactor_thickness_mm: 20.0   # Table 2 rigid plane length
+  impactor_mass_kg: 0.00814     # REDUCED (0.085): = column mass, as in paper Table 2
+  impactor_n_pebbles: 600       # REDUCED (paper §3.1: 4319); target, nearest lattice used
+  drop_gap_mm: 50.0             # paper §3.2: 5 cm above the column top
+  free_flight_skip: true        # advance the free flight analytically to 1 mm above contact
+  max_time_s: 0.05              # hard limit of simulated time after first contact
+  rest_velocity_m_s: 0.005      # column "at rest": max ball speed below this

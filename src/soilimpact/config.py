@@ -1,0 +1,316 @@
+"""Load, validate and convert the study configuration (config/config.yaml).
+
+Three layers, each usable alone:
+
+* `validate_schema(cfg)`: the JSON schema (workflow/schemas/config.schema.yaml): types,
+  ranges, enums, no unknown key, every key present. Errors name the dotted key.
+* `check_consistency(cfg)`: what a JSON schema cannot say (balls against the mould,
+  distinct velocities, an existing packing file, ...). The Snakefile calls it too.
+* `si(cfg)`: the single unit conversion of the project, `*_mm` keys -> `*_m` keys.
+
+`load_config` does the first two on a file or a dict and returns a checked copy.
+Keys keep the units of their names throughout: a config dict is in mm where a key says
+`_mm`; code that computes calls `si()` once and works in SI from then on.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import yaml
+
+#: Where the schema lives in the source tree (src layout: src/soilimpact/ -> repo root).
+DEFAULT_SCHEMA_PATH = Path(__file__).resolve().parents[2] / "workflow" / "schemas" / "config.schema.yaml"
+
+#: Output folders are named v{v:g}; this is the Snakefile's wildcard constraint for v.
+VELOCITY_NAME_PATTERN = re.compile(r"\d+(\.\d+)?")
+
+#: Lowest porosity any packing of equal non-overlapping spheres can have (Kepler, fcc/hcp).
+DENSEST_SPHERE_POROSITY = 1.0 - math.pi / math.sqrt(18.0)
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message starts with the dotted key."""
+
+
+# ---------------------------------------------------------------------------- loading
+
+def load_config(path_or_dict: str | Path | Mapping, schema_path: str | Path | None = None) -> dict:
+    """Read (if a path), validate and consistency-check a study configuration.
+
+    Returns a new dict (the argument is never modified), in the units of its key names.
+    Raises ConfigError naming every offending key.
+    """
+    if isinstance(path_or_dict, Mapping):
+        cfg = copy.deepcopy(dict(path_or_dict))
+    else:
+        path = Path(path_or_dict)
+        try:
+            with open(path, encoding="utf-8") as stream:
+                cfg = yaml.safe_load(stream)
+        except OSError as err:
+            raise ConfigError(f"config file {path}: {err.strerror}") from err
+        except yaml.YAMLError as err:
+            raise ConfigError(f"config file {path} is not valid YAML: {err}") from err
+    validate_schema(cfg, schema_path)
+    check_consistency(cfg)
+    return cfg
+
+
+def load_schema(schema_path: str | Path | None = None) -> dict:
+    path = Path(schema_path) if schema_path is not None else DEFAULT_SCHEMA_PATH
+    if not path.is_file():
+        raise ConfigError(
+            f"config schema not found at {path}; pass schema_path= when the package is "
+            "used outside its source tree"
+        )
+    with open(path, encoding="utf-8") as stream:
+        return yaml.safe_load(stream)
+
+
+def validate_schema(cfg: Any, schema_path: str | Path | None = None) -> Any:
+    """Validate `cfg` in place against the schema, filling defaults of optional keys.
+
+    Integer-valued floats of integer keys (`3.0e+6` steps) become ints, so that code
+    downstream can count with them. Returns `cfg`. All errors are reported at once.
+    """
+    schema = load_schema(schema_path)
+    validator_cls = jsonschema.validators.validator_for(schema, default=jsonschema.Draft202012Validator)
+    validator_cls.check_schema(schema)
+    validator = _with_defaults(validator_cls)(schema)
+    errors = sorted(validator.iter_errors(cfg), key=lambda e: [str(p) for p in e.absolute_path])
+    if errors:
+        lines = [line for err in errors for line in _explain(err, schema)]
+        raise ConfigError(lines[0] if len(lines) == 1 else "invalid configuration:\n  " + "\n  ".join(lines))
+    _integers_to_int(cfg, schema, schema)
+    return cfg
+
+
+def _with_defaults(validator_cls):
+    """The jsonschema FAQ recipe (also Snakemake's): `properties` fills `default`s."""
+    validate_properties = validator_cls.VALIDATORS["properties"]
+
+    def properties_with_defaults(validator, properties, instance, schema):
+        if isinstance(instance, dict):
+            for key, subschema in properties.items():
+                if "default" in subschema:
+                    instance.setdefault(key, copy.deepcopy(subschema["default"]))
+        yield from validate_properties(validator, properties, instance, schema)
+
+    return jsonschema.validators.extend(validator_cls, {"properties": properties_with_defaults})
+
+
+def _dotted(path) -> str:
+    return ".".join(str(p) for p in path)
+
+
+def _subschema(root: dict, schema: dict) -> dict:
+    """Follow a local `$ref` (only `#/$defs/...` is used in our schema)."""
+    ref = schema.get("$ref")
+    if ref and ref.startswith("#/"):
+        target = root
+        for part in ref[2:].split("/"):
+            target = target[part]
+        return {**target, **{k: v for k, v in schema.items() if k != "$ref"}}
+    return schema
+
+
+def _schema_at(root: dict, path) -> dict:
+    """The (property) schema that describes the instance at `path`, for its description."""
+    schema = root
+    for part in path:
+        schema = _subschema(root, schema)
+        if isinstance(part, int):
+            schema = schema.get("items", {})
+        else:
+            schema = schema.get("properties", {}).get(part, {})
+    return schema
+
+
+def _explain(err: jsonschema.ValidationError, root: dict) -> list[str]:
+    """One line per problem, each starting with the dotted key it concerns."""
+    path = list(err.absolute_path)
+    if err.validator == "additionalProperties" and isinstance(err.instance, dict):
+        known = set(err.schema.get("properties", {}))
+        return [
+            f"{_dotted(path + [key])}: unknown key (allowed here: {', '.join(sorted(known))})"
+            for key in err.instance
+            if key not in known
+        ]
+    if err.validator == "required" and isinstance(err.instance, dict):
+        return [
+            f"{_dotted(path + [key])}: missing (every key is required; see config/config.yaml)"
+            for key in err.validator_value
+            if key not in err.instance
+        ]
+    where = _dotted(path) or "config"
+    line = f"{where}: {err.message}"
+    description = _schema_at(root, path).get("description")
+    if description:
+        line += f" -- {description}"
+    if err.validator == "type" and isinstance(err.instance, str) and _looks_like_number(err.instance):
+        # PyYAML (YAML 1.1) reads 1.0e8 as text: its float syntax wants an exponent sign
+        line += f" (YAML reads {err.instance!r} as text: write e.g. 1.0e+8 with the exponent sign)"
+    return [line]
+
+
+def _looks_like_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _integers_to_int(instance, schema: dict, root: dict) -> None:
+    schema = _subschema(root, schema)
+    if isinstance(instance, dict):
+        for key, sub in schema.get("properties", {}).items():
+            if key in instance:
+                if _subschema(root, sub).get("type") == "integer" and isinstance(instance[key], float):
+                    instance[key] = int(instance[key])
+                else:
+                    _integers_to_int(instance[key], sub, root)
+    elif isinstance(instance, list) and "items" in schema:
+        for item in instance:
+            _integers_to_int(item, schema["items"], root)
+
+
+# ------------------------------------------------------------------- semantic checks
+
+def nominal_radii_mm(column: Mapping) -> tuple[float, float]:
+    """(r_min, r_max) in mm such that `n_balls` relaxed balls fill the mould (STUDY §2).
+
+    Radii are uniform in [r_min, q r_min] (q = radius_ratio), so E[r^3] =
+    r_min^3 (q^4 - 1) / (4 (q - 1)); the balls' volume equals (1 - porosity) of the mould
+    at the relaxed porosity guess. Paper column: r_min ~ 0.952 mm.
+    """
+    q = float(column["radius_ratio"])
+    mean_cube_factor = 1.0 if q == 1.0 else (q**4 - 1.0) / (4.0 * (q - 1.0))
+    mould_volume_mm3 = math.pi * column["radius_mm"] ** 2 * column["length_mm"]
+    solid_volume_mm3 = (1.0 - column["relaxed_porosity_guess"]) * mould_volume_mm3
+    r_min_mm = (solid_volume_mm3 / (column["n_balls"] * 4.0 / 3.0 * math.pi * mean_cube_factor)) ** (1.0 / 3.0)
+    return r_min_mm, q * r_min_mm
+
+
+def velocity_name(v_m_s: float) -> str:
+    """The `{v}` of output paths (impact/v{v}/...): `{:g}`, e.g. 1 -> "1", 2.5 -> "2.5"."""
+    return f"{v_m_s:g}"
+
+
+def check_consistency(cfg: Mapping) -> None:
+    """Checks beyond the schema. `cfg` must already satisfy the schema.
+
+    Raises ConfigError naming the key at fault (all problems at once).
+    """
+    problems = _velocity_problems(cfg) + _column_problems(cfg["column"]) + _impact_problems(cfg)
+    if problems:
+        raise ConfigError(problems[0] if len(problems) == 1 else "inconsistent configuration:\n  " + "\n  ".join(problems))
+
+
+def _velocity_problems(cfg: Mapping) -> list[str]:
+    problems = []
+    names: dict[str, list] = {}
+    for v in cfg["velocities_m_s"]:
+        name = velocity_name(v)
+        names.setdefault(name, []).append(v)
+        # the name must round-trip, else two close velocities share one folder
+        if not VELOCITY_NAME_PATTERN.fullmatch(name) or float(name) != v:
+            problems.append(
+                f"velocities_m_s: {v!r} m/s does not survive its output name v{name} "
+                "(use at most 6 significant digits and no exponent)"
+            )
+    for name, group in names.items():
+        if len(group) > 1:
+            problems.append(f"velocities_m_s: velocities must be unique, {group} all give the output folder v{name}")
+    v_max = max(cfg["velocities_m_s"])
+    if cfg["theory"]["curve_v_max_m_s"] < v_max:
+        problems.append(
+            f"theory.curve_v_max_m_s: {cfg['theory']['curve_v_max_m_s']:g} m/s is below the largest "
+            f"impact velocity {v_max:g} m/s, which Fig. 2 must show"
+        )
+    return problems
+
+
+def _column_problems(column: Mapping) -> list[str]:
+    problems = []
+    porosity = column["relaxed_porosity_guess"]
+    if porosity < DENSEST_SPHERE_POROSITY:
+        problems.append(
+            f"column.relaxed_porosity_guess: {column['n_balls']} balls cannot fit the mould volume at "
+            f"porosity {porosity:g} without overlapping: no packing of spheres is denser than porosity "
+            f"{DENSEST_SPHERE_POROSITY:.4f}"
+        )
+    r_min_mm, r_max_mm = nominal_radii_mm(column)
+    sizing = f"r_min {r_min_mm:.3g} mm, r_max {r_max_mm:.3g} mm for {column['n_balls']} balls at porosity {porosity:g}"
+    if column["radius_mm"] <= r_max_mm:
+        problems.append(
+            f"column.radius_mm: mould radius {column['radius_mm']:g} mm is narrower than the largest ball ({sizing})"
+        )
+    if column["n_balls"] < column["n_layers"]:
+        problems.append(f"column.n_layers: {column['n_layers']} layers for only {column['n_balls']} balls")
+    layer_mm = column["length_mm"] / column["n_layers"]
+    if 2.0 * r_max_mm > layer_mm:
+        problems.append(
+            f"column.n_balls: {column['n_balls']} balls of r_min {r_min_mm:.3g} mm cannot fit the mould volume "
+            f"at porosity {porosity:g} in {column['n_layers']} layers: the largest diameter "
+            f"{2 * r_max_mm:.3g} mm exceeds the layer thickness {layer_mm:.3g} mm"
+        )
+    if column["source"] == "file":
+        source_file = column["source_file"]
+        if not source_file or not Path(source_file).is_file():
+            problems.append(
+                f"column.source_file: {source_file!r} is not an existing file, but column.source is 'file' "
+                "(relative paths are taken from the working directory)"
+            )
+    return problems
+
+
+def _impact_problems(cfg: Mapping) -> list[str]:
+    # The theory's rigid plane covers the whole end (paper Fig. 1); a narrower impactor
+    # would punch into the column and d0/d would measure something else.
+    impact, column = cfg["impact"], cfg["column"]
+    if impact["impactor_radius_mm"] < column["radius_mm"]:
+        return [
+            f"impact.impactor_radius_mm: {impact['impactor_radius_mm']:g} mm is smaller than the column "
+            f"radius {column['radius_mm']:g} mm; the impactor must cover the column end"
+        ]
+    return []
+
+
+# -------------------------------------------------------------------- unit conversion
+
+def si(cfg: Mapping) -> dict:
+    """Deep copy with every `<name>_mm` key replaced by `<name>_m` = value / 1000.
+
+    Applies at every depth and to lists of numbers; nothing else changes (other keys,
+    key order). The one place where the project converts units.
+    """
+    if isinstance(cfg, Mapping):
+        converted = {}
+        for key, value in cfg.items():
+            if isinstance(key, str) and key.endswith("_mm"):
+                new_key = key[: -len("_mm")] + "_m"
+                if new_key in cfg:
+                    raise ConfigError(f"{key}: both {key} and {new_key} are present; cannot convert to SI")
+                converted[new_key] = _mm_to_m(key, value)
+            else:
+                converted[key] = si(value)
+        return converted
+    if isinstance(cfg, list):
+        return [si(item) for item in cfg]
+    return copy.deepcopy(cfg)
+
+
+def _mm_to_m(key: str, value):
+    if isinstance(value, list):
+        return [_mm_to_m(key, item) for item in value]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{key}: a length in mm must be a number, not {value!r}")
+    return value / 1000.0

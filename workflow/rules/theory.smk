@@ -1,0 +1,50 @@
+# Theory half of the study (paper §2, STUDY §1): Table 1 and Fig. 2 from the closed forms.
+
+THEORY = config["theory"]
+# Parameters of Eqs. 12 and 17 in the two readings of their units (README, unit audit).
+PAPER_PARAMS = {"a": THEORY["paper_a"], "b": THEORY["paper_b"], "rho": THEORY["paper_rho"]}
+SI_PARAMS = {"a": THEORY["si_a_per_Pa"], "b": THEORY["si_b_per_Pa"], "rho": THEORY["si_rho_kg_m3"]}
+
+THEORY_TARGETS = [
+    out("theory/table1.csv"),
+    out("theory/table1.md"),
+    out("figures/fig2_theory.png"),
+    out("figures/fig2_theory.pdf"),
+]
+
+
+rule theory_table:
+    output:
+        csv=out("theory/table1.csv"),
+        md=out("theory/table1.md"),
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        velocities_m_s=config["velocities_m_s"],
+    log:
+        out("logs/theory_table.log"),
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    script:
+        "../scripts/theory_table.py"
+
+
+rule fig2:
+    output:
+        png=out("figures/fig2_theory.png"),
+        pdf=out("figures/fig2_theory.pdf"),
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        velocities_m_s=config["velocities_m_s"],
+        v_max_m_s=THEORY["curve_v_max_m_s"],
+    log:
+        out("logs/fig2.log"),
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/fig2.py"

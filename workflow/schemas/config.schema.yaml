@@ -1,0 +1,250 @@
+# JSON schema (Draft 2020-12) of config/config.yaml, written in YAML.
+#
+# Checked at start-up by the Snakefile (snakemake.utils.validate) and by
+# soilimpact.config.load_config. Every key is required and no unknown key is accepted, at
+# every level: a misspelt key must fail loudly, not fall back to a silent default.
+# (Both validators would fill a `default` of an optional key; there are none today.)
+# Each description gives the unit and where the value comes from: "paper" is Jianqiu et
+# al. (2024) Front. Mater. 11:1401018, "STUDY" is the shared STUDY.md.
+# Checks that JSON schema cannot express (ball size against the mould, unique velocities,
+# an existing source file, ...) are in soilimpact.config.check_consistency.
+
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: soilimpact study configuration
+type: object
+additionalProperties: false
+required: [outdir, seed, replicates, velocities_m_s, theory, column, material, dem, settling, impact]
+
+$defs:
+  positive_number: {type: number, exclusiveMinimum: 0}
+  nonnegative_number: {type: number, minimum: 0}
+  porosity: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+  positive_integer: {type: integer, minimum: 1}
+
+properties:
+  outdir:
+    description: Folder (relative to the working directory) under which every output of STUDY §5 is written.
+    type: string
+    minLength: 1
+  seed:
+    description: Packing random seed, a non-negative integer; replicate r uses seed + r.
+    type: integer
+    minimum: 0
+  replicates:
+    description: Number of independent packings of the study (ensembles), integer >= 1.
+    $ref: "#/$defs/positive_integer"
+  velocities_m_s:
+    description: Impact velocities v0 in m/s, each > 0 and distinct (paper §3.2 and Table 1 use 1, 2, 3, 4, 5).
+    type: array
+    minItems: 1
+    items:
+      $ref: "#/$defs/positive_number"
+
+  theory:
+    description: Parameters of the closed forms Eq. 12 and Eq. 17 (paper §2), in both conventions (STUDY §1).
+    type: object
+    additionalProperties: false
+    required: [paper_a, paper_b, paper_rho, si_a_per_Pa, si_b_per_Pa, si_rho_kg_m3, curve_v_max_m_s]
+    properties:
+      paper_a:
+        description: Duncan-Chang a of Eq. 7 as printed in paper §2.3 (0.11), used as a bare number (paper convention); > 0.
+        $ref: "#/$defs/positive_number"
+      paper_b:
+        description: Duncan-Chang b of Eq. 7 as printed in paper §2.3 (0.17), used as a bare number (paper convention); >= 0 (0 is the linear limit).
+        $ref: "#/$defs/nonnegative_number"
+      paper_rho:
+        description: Density as printed in paper §2.3 ("1.8 g/mm^3"), used as the bare number 1.8 (paper convention); > 0.
+        $ref: "#/$defs/positive_number"
+      si_a_per_Pa:
+        description: Duncan-Chang a = 1/E_i in 1/Pa (0.11 MPa^-1 = 1.1e-7 Pa^-1), consistent SI reading of Eq. 7 (STUDY §1); > 0.
+        $ref: "#/$defs/positive_number"
+      si_b_per_Pa:
+        description: Duncan-Chang b = 1/(sigma1-sigma3)_ult in 1/Pa (0.17 MPa^-1 = 1.7e-7 Pa^-1), consistent SI reading (STUDY §1); >= 0.
+        $ref: "#/$defs/nonnegative_number"
+      si_rho_kg_m3:
+        description: Bulk density in kg/m^3 for the SI reading of Eqs. 12 and 17 (paper Table 2, 1800); > 0.
+        $ref: "#/$defs/positive_number"
+      curve_v_max_m_s:
+        description: Upper end of the v0 axis of Fig. 2 in m/s (paper Fig. 2); must reach the largest velocity.
+        $ref: "#/$defs/positive_number"
+
+  column:
+    description: The soil sample (paper Table 2, §3.1; STUDY §2).
+    type: object
+    additionalProperties: false
+    required: [length_mm, radius_mm, bulk_density_kg_m3, n_balls, generation_porosity,
+               relaxed_porosity_guess, radius_ratio, n_layers, undercompaction_first,
+               undercompaction_last, source, source_file]
+    properties:
+      length_mm:
+        description: Soil column length in mm (paper Table 2, 150); > 0.
+        $ref: "#/$defs/positive_number"
+      radius_mm:
+        description: Column (mould) radius in mm (paper Table 2, 10); > 0 and wider than the largest ball.
+        $ref: "#/$defs/positive_number"
+      bulk_density_kg_m3:
+        description: Bulk density of the column in kg/m^3 (paper Table 2, 1800); fixes the column mass.
+        $ref: "#/$defs/positive_number"
+      n_balls:
+        description: Number of balls of the column, integer (paper §3.1, 5225).
+        $ref: "#/$defs/positive_integer"
+      generation_porosity:
+        description: Porosity of each freshly generated, still overlapping layer, dimensionless in (0, 1) (paper Table 2, 0.30; PFC `ball distribute porosity`).
+        $ref: "#/$defs/porosity"
+      relaxed_porosity_guess:
+        description: Porosity assumed for the relaxed packing when sizing the radii so the balls fill the mould, dimensionless in (0, 1) (STUDY §2, 0.38).
+        $ref: "#/$defs/porosity"
+      radius_ratio:
+        description: r_max / r_min, radii uniform in [r_min, radius_ratio * r_min], dimensionless >= 1 (STUDY §2, 1.3).
+        type: number
+        minimum: 1
+      n_layers:
+        description: Number of layers of the under-compaction packing, integer (paper §3.1, 5).
+        $ref: "#/$defs/positive_integer"
+      undercompaction_first:
+        description: Under-compaction U_1 of the first (bottom) layer, fraction in [0, 1) (Ladd 1978; STUDY §3).
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+      undercompaction_last:
+        description: Under-compaction U_N of the last (top) layer, fraction in [0, 1) (Ladd 1978; STUDY §3).
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+      source:
+        description: Where the packing comes from, "generate" (layered under-compaction, STUDY §3) or "file" (import `x y z r` in metres).
+        enum: [generate, file]
+      source_file:
+        description: Path of the packing to import when source is "file" (must exist then); ignored, usually "", otherwise.
+        type: string
+
+  material:
+    description: Contact model, paper Table 3 read in PFC3D semantics (linear contact bond with dashpots; STUDY §2).
+    type: object
+    additionalProperties: false
+    required: [emod_Pa, kratio, kratio_definition, fric, wall_fric, dp_nratio, dp_sratio,
+               dp_mode, cb_tenf_N, cb_shearf_N, cb_shearf_zero_means, bond_gap_mm]
+    properties:
+      emod_Pa:
+        description: Effective modulus E* in Pa of the deformability method kn = A E*/L (paper Table 3 emod = 100, read as 100 MPa = 1.0e+8 Pa).
+        $ref: "#/$defs/positive_number"
+      kratio:
+        description: Normal-to-shear stiffness ratio, dimensionless > 0 (paper Table 3, 0.01); see kratio_definition.
+        $ref: "#/$defs/positive_number"
+      kratio_definition:
+        description: How kratio is read, "kn_over_ks" (PFC, so ks = kn/kratio) or "ks_over_kn" (STUDY §2).
+        enum: [kn_over_ks, ks_over_kn]
+      fric:
+        description: Friction coefficient ball-ball and ball-pebble, dimensionless >= 0 (paper Table 3, 0.02).
+        $ref: "#/$defs/nonnegative_number"
+      wall_fric:
+        description: Friction coefficient ball-mould and ball-floor, dimensionless >= 0 (paper silent; 0 = frictionless mould).
+        $ref: "#/$defs/nonnegative_number"
+      dp_nratio:
+        description: Normal critical damping ratio of the dashpot, dimensionless >= 0 (paper Table 3 dpn, 0.2).
+        $ref: "#/$defs/nonnegative_number"
+      dp_sratio:
+        description: Shear critical damping ratio of the dashpot, dimensionless >= 0 (paper Table 3 dps, 0.01).
+        $ref: "#/$defs/nonnegative_number"
+      dp_mode:
+        description: PFC dashpot mode, integer 0-3 (0 = full dashpots, always active; STUDY §2).
+        type: integer
+        enum: [0, 1, 2, 3]
+      cb_tenf_N:
+        description: Contact bond tensile strength in N (paper Table 3 cbtenf, 0.01); >= 0.
+        $ref: "#/$defs/nonnegative_number"
+      cb_shearf_N:
+        description: Contact bond shear strength in N (paper Table 3 cbshearf, 0); >= 0, 0 read per cb_shearf_zero_means.
+        $ref: "#/$defs/nonnegative_number"
+      cb_shearf_zero_means:
+        description: Reading of cb_shearf_N = 0, "no_strength" (PFC, any shear force breaks the bond) or "no_limit" (STUDY §2).
+        enum: [no_strength, no_limit]
+      bond_gap_mm:
+        description: Bonds are installed at contacts whose gap is at most this, in mm (PFC default 0); >= 0.
+        $ref: "#/$defs/nonnegative_number"
+
+  dem:
+    description: Numerical controls of the DEM engine (not in the paper).
+    type: object
+    additionalProperties: false
+    required: [timestep_safety, verlet_skin_mm, checkpoint_interval_steps, progress_interval_s, max_overlap_fraction]
+    properties:
+      timestep_safety:
+        description: Safety factor of the time step dt = safety * min sqrt(m/k), dimensionless in (0, 1].
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+      verlet_skin_mm:
+        description: Verlet neighbour-list skin in mm; the list is rebuilt once a ball has moved skin/2; > 0.
+        $ref: "#/$defs/positive_number"
+      checkpoint_interval_steps:
+        description: Steps between HDF5 checkpoints of long runs, integer >= 1.
+        $ref: "#/$defs/positive_integer"
+      progress_interval_s:
+        description: Wall-clock seconds between progress lines in the rule log; > 0.
+        $ref: "#/$defs/positive_number"
+      max_overlap_fraction:
+        description: Blow-up guard, an overlap above this fraction of the smaller radius aborts the run; dimensionless in (0, 1].
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+
+  settling:
+    description: Protocol steps 2 and 3, gravity settling and release (paper §3.1; STUDY §3).
+    type: object
+    additionalProperties: false
+    required: [gravity_m_s2, local_damping, aratio_target, max_steps, rest_steps]
+    properties:
+      gravity_m_s2:
+        description: Gravitational acceleration during settling in m/s^2 (9.81); > 0.
+        $ref: "#/$defs/positive_number"
+      local_damping:
+        description: PFC local (non-viscous) damping coefficient of the quasi-static stages only, dimensionless in [0, 1) (STUDY §3, 0.7).
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+      aratio_target:
+        description: Target mean unbalanced-force ratio, dimensionless > 0 (PFC `solve aratio`; the paper's "1e-5 N"; STUDY §3).
+        $ref: "#/$defs/positive_number"
+      max_steps:
+        description: Settling steps allowed before the run stops with an error, integer >= 1.
+        $ref: "#/$defs/positive_integer"
+      rest_steps:
+        description: Steps of rest after bonding and mould removal with gravity off (STUDY §3 step 3), integer >= 0.
+        type: integer
+        minimum: 0
+
+  impact:
+    description: Protocol step 4, the impact (paper §3.2, Table 2; STUDY §3).
+    type: object
+    additionalProperties: false
+    required: [impactor_shape, impactor_radius_mm, impactor_thickness_mm, impactor_mass_kg,
+               impactor_n_pebbles, drop_gap_mm, free_flight_skip, max_time_s, rest_velocity_m_s]
+    properties:
+      impactor_shape:
+        description: Impactor model, "clump" of overlapping pebbles (paper §3.1) or "flat" exact rigid disc face.
+        enum: [clump, flat]
+      impactor_radius_mm:
+        description: Impactor (rigid plane) radius in mm (paper Table 2, 40); > 0 and at least the column radius.
+        $ref: "#/$defs/positive_number"
+      impactor_thickness_mm:
+        description: Impactor thickness in mm (paper Table 2 "length", 20); > 0.
+        $ref: "#/$defs/positive_number"
+      impactor_mass_kg:
+        description: Impactor mass in kg (paper Table 2, 0.085); > 0.
+        $ref: "#/$defs/positive_number"
+      impactor_n_pebbles:
+        description: Target number of pebbles of the clump impactor, integer (paper §3.1, 4319; the nearest lattice is used).
+        $ref: "#/$defs/positive_integer"
+      drop_gap_mm:
+        description: Initial gap between impactor face and column top in mm (paper §3.2, 50); > 0.
+        $ref: "#/$defs/positive_number"
+      free_flight_skip:
+        description: If true, the force-free flight is advanced analytically to 1 mm above contact (saves steps, same result).
+        type: boolean
+      max_time_s:
+        description: Hard limit of simulated time after first contact in s; > 0.
+        $ref: "#/$defs/positive_number"
+      rest_velocity_m_s:
+        description: The column counts as at rest when its fastest ball is slower than this, in m/s; > 0.
+        $ref: "#/$defs/positive_number"
