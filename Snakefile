@@ -34,6 +34,7 @@ wildcard_constraints:
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/theory.smk"
+include: "workflow/rules/packing.smk"
 # Other stages add their include here (packing.smk, impact.smk, figures.smk), each with
 # its targets added to `rule all` below.
 
@@ -42,3 +43,4 @@ rule all:
     default_target: True
     input:
         THEORY_TARGETS,
+        PACKING_TARGETS,

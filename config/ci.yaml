@@ -4,9 +4,11 @@
 # Changed from config.yaml (everything else is identical):
 #   outdir                     results_ci (never mixes with the study's results/)
 #   column.length_mm 150 -> 40, column.radius_mm 10 -> 6
-#   column.n_balls 5225 -> 505: (1 - 0.38) pi 6^2 40 mm^3 / (4/3 pi E[r^3]) with
-#       E[r^3] = r_min^3 (1.3^4 - 1)/(4 * 0.3) gives r_min = 0.950 mm, as in the full column
-#       (0.952 mm), so grains and the mould-width/grain ratio stay comparable
+#   column.relaxed_porosity_guess 0.38 -> 0.43: the narrower mould (R = 6.3 r_min) packs
+#       looser (measured: 0.43 after settling)
+#   column.n_balls 5225 -> 464: (1 - 0.43) pi 6^2 40 mm^3 / (4/3 pi E[r^3]) with
+#       E[r^3] = r_min^3 (1.3^4 - 1)/(4 * 0.3) gives r_min = 0.95 mm, as in the full column
+#       (0.952 mm), so grains stay comparable
 #   impact.impactor_radius_mm 40 -> 20, impact.impactor_n_pebbles 4319 -> 600
 #   impact.impactor_mass_kg 0.085 -> 0.00814: keeps the paper's impactor mass = column
 #       mass (Table 2: 0.085 kg each); column mass = 1800 kg/m^3 * pi 6^2 40 mm^3
@@ -33,13 +35,15 @@ column:                         # soil sample (paper Table 2, STUDY §2)
   length_mm: 40.0               # REDUCED (paper Table 2: 150)
   radius_mm: 6.0                # REDUCED (paper Table 2: 10), mould radius
   bulk_density_kg_m3: 1800.0    # Table 2 -> column mass 0.0848 kg
-  n_balls: 505                  # REDUCED (paper §3.1: 5225), r_min 0.950 mm as in the full column
+  n_balls: 464                  # REDUCED (paper §3.1: 5225), r_min 0.95 mm as in the full column
   generation_porosity: 0.30     # Table 2: porosity of each freshly generated layer (PFC distribute)
-  relaxed_porosity_guess: 0.38  # used to size radii so 5225 relaxed balls fill the mould (STUDY §2)
+  relaxed_porosity_guess: 0.43  # REDUCED mould (R = 6.3 r_min) packs looser than the full one (0.38)
   radius_ratio: 1.3             # r_max / r_min, radii uniform in [r_min, 1.3 r_min] (STUDY §2)
   n_layers: 5                   # paper §3.1 five layers
   undercompaction_first: 0.10   # U_1 of Ladd (1978): first layer under-compacted by 10 %
   undercompaction_last: 0.0     # U_N
+  platen_speed_m_s: 0.05        # platen compacting each layer to its target height (not in the paper)
+  platen_max_pressure_Pa: 20000.0 # platen stops short of the target at this pressure
   source: generate              # generate | file (import a packing `x y z r` in metres)
   source_file: ""               # path of the imported packing when source = file
 

@@ -31,6 +31,8 @@ column:                         # soil sample (paper Table 2, STUDY §2)
   n_layers: 5                   # paper §3.1 five layers
   undercompaction_first: 0.10   # U_1 of Ladd (1978): first layer under-compacted by 10 %
   undercompaction_last: 0.0     # U_N
+  platen_speed_m_s: 0.05        # platen compacting each layer to its target height (not in the paper)
+  platen_max_pressure_Pa: 20000.0 # platen stops short of the target at this pressure
   source: generate              # generate | file (import a packing `x y z r` in metres)
   source_file: ""               # path of the imported packing when source = file
 

@@ -74,7 +74,8 @@ properties:
     additionalProperties: false
     required: [length_mm, radius_mm, bulk_density_kg_m3, n_balls, generation_porosity,
                relaxed_porosity_guess, radius_ratio, n_layers, undercompaction_first,
-               undercompaction_last, source, source_file]
+               undercompaction_last, platen_speed_m_s, platen_max_pressure_Pa, source,
+               source_file]
     properties:
       length_mm:
         description: Soil column length in mm (paper Table 2, 150); > 0.
@@ -111,6 +112,12 @@ properties:
         type: number
         minimum: 0
         exclusiveMaximum: 1
+      platen_speed_m_s:
+        description: Speed of the top platen that compacts each layer to its under-compaction target height, m/s (not in the paper); > 0.
+        $ref: "#/$defs/positive_number"
+      platen_max_pressure_Pa:
+        description: The platen stops short of its target when the layer pushes back with this mean pressure, Pa (not in the paper); > 0.
+        $ref: "#/$defs/positive_number"
       source:
         description: Where the packing comes from, "generate" (layered under-compaction, STUDY §3) or "file" (import `x y z r` in metres).
         enum: [generate, file]

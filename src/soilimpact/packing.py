@@ -1,0 +1,322 @@
+"""Sample preparation (STUDY §2-3, protocol steps 1-3) on the DEM engine.
+
+1. Layered packing in a rigid cylindrical mould on a rigid floor, five layers of equal ball
+   count, following the multi-layer under-compaction idea (Ladd 1978; Jiang, Konrad &
+   Leroueil 2003): layer i is generated in the slab that the under-compaction targets give
+   it, h_i = (H / n) [(i - 1) + (1 + U_i)], U_i falling linearly from U_1 to U_n, as a PFC
+   ``ball distribute`` cloud at the generation porosity (0.30, overlaps allowed) at the
+   bottom of that slab, under a lid at h_i. Released at full size such a cloud explodes
+   (its overlap energy launches balls at tens of m/s), so its radii start at
+   ``GROW_FROM`` of their size and grow back slowly while cycling with local damping: the
+   cloud spreads up into the slab and is compacted by the lid to the layer's target
+   height. The lid is then removed and the layer relaxes under gravity before the next
+   layer is added on top.
+2. Gravity settling of the whole column, with the study's contact model, until the mean
+   unbalanced-force ratio (PFC ``aratio``) is below the target. The height and porosity
+   reached are reported, not forced: r_min (from ``relaxed_porosity_guess``) is how "the
+   radius scale is chosen so that the relaxed balls fill the mould" (STUDY §2).
+3. Bonds at touching contacts, mould removed, balls on the floor fixed, gravity off, rest.
+
+Radii are uniform in [r_min, ratio r_min], r_min sized from ``relaxed_porosity_guess``; the
+grain density is column mass / grain volume, so the column weighs rho_bulk pi R^2 H whatever
+porosity is reached. ``column.source: file`` starts instead from a packing table ``x y z r``
+(metres) made by another code; steps 2-3 follow unchanged.
+"""
+import dataclasses
+import json
+import logging
+import math
+import time
+
+import numpy as np
+
+from .dem import ContactParams, Model, Simulation
+from .dem.io import save_state
+
+log = logging.getLogger("soilimpact.packing")
+
+CLOUD_POROSITY = 0.70   # porosity of the loose cloud a layer starts from (RSA jams near 0.62)
+PLATEN_LIFT_M_S = 0.01   # the platen lifts off slowly so the layer is not thrown up
+GEN_EMOD_FACTOR = 0.1    # generation stage contact: E*/10 and ks = kn (see module doc)
+GEN_KS_OVER_KN = 1.0
+PLATEN_APPROACH = 10.0   # the platen approaches the cloud this many times faster
+PLATEN_HOLD_CHECKS = 10  # the pressure limit must hold this many checks (100 cycles apart)
+LAYER_ARATIO = 1e-2      # under the platen each layer relaxes to this ratio (or LAYER_MAX_STEPS)
+LAYER_MAX_STEPS = 100000
+
+
+def radius_range(n_balls, radius_m, length_m, porosity, ratio):
+    """r_min such that n balls with radii uniform in [r_min, ratio r_min] fill the
+    cylinder at ``porosity``: n (4/3) pi <r^3> = (1 - porosity) pi R^2 H."""
+    mean_r3_over_rmin3 = (ratio ** 4 - 1.0) / (4.0 * (ratio - 1.0))
+    v_grains = (1.0 - porosity) * math.pi * radius_m ** 2 * length_m
+    rmin = (v_grains / (n_balls * 4.0 / 3.0 * math.pi * mean_r3_over_rmin3)) ** (1.0 / 3.0)
+    return rmin, ratio * rmin
+
+
+def undercompaction_heights(length_m, n_layers, u_first, u_last):
+    """Top of layer i (1-based) per Ladd (1978): h_i = (H/n)[(i-1) + (1 + U_i)]."""
+    i = np.arange(1, n_layers + 1)
+    u = u_first - (u_first - u_last) * (i - 1) / max(n_layers - 1, 1)
+    return length_m / n_layers * ((i - 1) + (1.0 + u)), u
+
+
+def distribute_in_cylinder(rng, radii, mould_r_m, z_lo, z_hi, max_tries=200000):
+    """Ball centres at random in the slab, each ball inside the mould and clear of the
+    others at the given radii (random sequential addition); raises if the slab is too full.
+    """
+    n = radii.shape[0]
+    pos = np.empty((n, 3))
+    placed = 0
+    tries = 0
+    while placed < n:
+        tries += 1
+        if tries > max_tries:
+            raise RuntimeError(f"packing: could not place {n} balls in the slab "
+                               f"[{z_lo:.4g}, {z_hi:.4g}] m (too dense to generate)")
+        r = radii[placed]
+        rho = (mould_r_m - r) * math.sqrt(rng.uniform())
+        phi = rng.uniform(0.0, 2.0 * math.pi)
+        p = np.array([rho * math.cos(phi), rho * math.sin(phi),
+                      rng.uniform(z_lo + r, max(z_hi - r, z_lo + r))])
+        if placed:
+            d2 = ((pos[:placed] - p) ** 2).sum(axis=1)
+            if np.any(d2 < (radii[:placed] + r) ** 2):
+                continue
+        pos[placed] = p
+        placed += 1
+    return pos
+
+
+def column_top(model, free=None):
+    sel = model.body < 0 if free is None else free
+    return float((model.pos_m[sel, 2] + model.radius_m[sel]).max())
+
+
+def porosity_profile(model, mould_r_m, z_edges):
+    """Porosity of horizontal slabs [z_k, z_k+1] of the mould, grains cut exactly by slab
+    planes (spherical caps)."""
+    z = model.pos_m[:, 2]
+    r = model.radius_m
+    out = []
+    for lo, hi in zip(z_edges[:-1], z_edges[1:]):
+        a = np.clip(lo - z, -r, r)
+        b = np.clip(hi - z, -r, r)
+        # volume of a sphere between heights a and b from its centre: pi (r^2 t - t^3 / 3)
+        vol = np.pi * ((r ** 2 * b - b ** 3 / 3) - (r ** 2 * a - a ** 3 / 3))
+        out.append(1.0 - vol.sum() / (np.pi * mould_r_m ** 2 * (hi - lo)))
+    return np.array(out)
+
+
+def _settle(sim, target, max_steps, progress_s, label, check_every=500, must_reach=True):
+    """Cycle until aratio < target; returns (aratio, max unbalanced force, steps)."""
+    start = sim.model.step
+    ok = sim.run(max_steps, stop=lambda s: s.model.step > start and s.unbalanced()[0] < target,
+                 check_every=check_every, progress=progress_s, label=label)
+    ratio, fmax, _ = sim.unbalanced()
+    if not ok and must_reach:
+        raise RuntimeError(f"{label}: aratio {ratio:.3g} did not reach {target:g} within "
+                           f"{max_steps} steps (settling.max_steps)")
+    return ratio, fmax, sim.model.step - start
+
+
+def compact_layer(sim, platen, target_m, speed_m_s, max_force_N, st, progress_s, label):
+    """Under-compaction of one layer: the platen comes down at ``speed_m_s`` to the
+    layer's target height (or stops earlier when the layer pushes back with more than
+    ``max_force_N``), holds while the layer relaxes under gravity with local damping, then
+    lifts off slowly and is removed. Returns what happened (for qa.json and the log)."""
+    m = sim.model
+    m.wvel_m_s[platen] = (0.0, 0.0, -speed_m_s * PLATEN_APPROACH)
+    sim.local_damping = 0.0            # local damping would slow the balls' fall
+    stopped_by = []
+    over = [0]
+
+    def arrived(s):
+        # single ball impacts on the platen give brief force spikes: the pressure limit
+        # counts only when it holds at PLATEN_HOLD_CHECKS consecutive checks
+        f_up = s.model.wforce_N[platen, 2]
+        over[0] = over[0] + 1 if f_up > max_force_N else 0
+        # approach at PLATEN_APPROACH x speed until the platen first meets the layer
+        if f_up > 0.0:
+            s.model.wvel_m_s[platen, 2] = -speed_m_s
+        if s.model.wpoint_m[platen, 2] <= target_m:
+            stopped_by.append("target height")
+        elif over[0] >= PLATEN_HOLD_CHECKS:
+            stopped_by.append("pressure limit")
+        return bool(stopped_by)
+    sim.run(st["max_steps"], stop=arrived, check_every=100, progress=progress_s,
+            label=f"{label} compaction")
+    m.wvel_m_s[platen] = 0.0
+    sim.local_damping = st["local_damping"]
+    ratio, _, _ = _settle(sim, LAYER_ARATIO, LAYER_MAX_STEPS, progress_s, label,
+                          must_reach=False)
+    force = float(m.wforce_N[platen, 2])
+    m.wvel_m_s[platen] = (0.0, 0.0, PLATEN_LIFT_M_S)
+    sim.run(st["max_steps"], stop=lambda s: s.model.wforce_N[platen, 2] <= 0.0,
+            check_every=100, label=f"{label} lift-off")
+    m.remove_wall(platen)
+    return {"platen_stopped_by": stopped_by[0] if stopped_by else "max_steps",
+            "platen_height_mm": float(m.wpoint_m[platen, 2] * 1e3),
+            "platen_force_N": force, "aratio": ratio}
+
+
+def _log_settle(sim, label):
+    ratio, fmax, _ = sim.unbalanced()
+    log.info("%s: step %d, aratio %.3g, max unbalanced force %.3g N", label, sim.model.step,
+             ratio, fmax)
+
+
+def make_column(cfg_si, meta=None, checkpoint=None):
+    """Protocol steps 1-3. ``cfg_si`` is the study config after config.si().
+
+    Returns (sim, qa dict). ``checkpoint`` (every_steps, callable) is passed to long runs.
+    """
+    t_wall = time.perf_counter()
+    col, mat, dem, st = cfg_si["column"], cfg_si["material"], cfg_si["dem"], cfg_si["settling"]
+    H, R, N = col["length_m"], col["radius_m"], int(col["n_balls"])
+    mass_target = col["bulk_density_kg_m3"] * math.pi * R ** 2 * H
+    params = ContactParams.from_config(mat)
+    # generation stage: a softer, isotropic contact (same friction and damping ratios)
+    gen_params = dataclasses.replace(params, emod_Pa=params.emod_Pa * GEN_EMOD_FACTOR,
+                                     ks_over_kn=GEN_KS_OVER_KN)
+    progress = dem["progress_interval_s"]
+    rng = np.random.default_rng(int(cfg_si["seed"]) + int(cfg_si.get("replicate", 0)))
+
+    model = Model()
+    model.add_plane((0, 0, 0), (0, 0, 1), fric=mat["wall_fric"])                    # floor
+    mould = model.add_cylinder((0, 0, 0), (0, 0, 1), R, (-1.0, 10.0 * H), fric=mat["wall_fric"])
+
+    common = dict(gravity_m_s2=(0, 0, -st["gravity_m_s2"]), local_damping=st["local_damping"],
+                  timestep_safety=dem["timestep_safety"], skin_m=dem["verlet_skin_m"],
+                  max_overlap_fraction=3.0)            # generation clouds overlap by design
+    if col["source"] == "file":
+        table = np.loadtxt(col["source_file"], comments="#", ndmin=2)
+        if table.shape[1] != 4:
+            raise ValueError(f"column.source_file {col['source_file']}: expected 4 columns "
+                             f"x y z r (metres), found {table.shape[1]}")
+        radii = table[:, 3]
+        grain_density = mass_target / np.sum(4.0 / 3.0 * np.pi * radii ** 3)
+        model.add_balls(table[:, :3], radii, density_kg_m3=grain_density)
+        sim = Simulation(model, params, **common)
+        layer_tops = []
+        layer_log = []
+    else:
+        rmin, rmax = radius_range(N, R, H, col["relaxed_porosity_guess"], col["radius_ratio"])
+        radii = rng.uniform(rmin, rmax, N)
+        grain_density = mass_target / np.sum(4.0 / 3.0 * np.pi * radii ** 3)
+        tops, u = undercompaction_heights(H, col["n_layers"], col["undercompaction_first"],
+                                          col["undercompaction_last"])
+        counts = np.full(col["n_layers"], N // col["n_layers"])
+        counts[: N % col["n_layers"]] += 1
+        log.info("packing: N=%d, r in [%.4g, %.4g] mm, grain density %.1f kg/m3, layer "
+                 "targets %s mm (U=%s)", N, rmin * 1e3, rmax * 1e3, grain_density,
+                 np.round(tops * 1e3, 2).tolist(), np.round(u, 3).tolist())
+        sim = None
+        first = 0
+        z_base = 0.0
+        layer_tops = []
+        layer_log = []
+        for k, n_k in enumerate(counts):
+            r_k = radii[first:first + n_k]
+            # a loose cloud above the packing, clear of overlaps (random sequential addition)
+            v_slab = np.sum(4.0 / 3.0 * np.pi * r_k ** 3) / (1.0 - CLOUD_POROSITY)
+            h_slab = v_slab / (math.pi * (R - r_k.max()) ** 2)
+            z_top = max(z_base + h_slab, tops[k] + 2.0 * r_k.max())
+            pos = distribute_in_cylinder(rng, r_k, R, z_base, z_top)
+            idx = model.add_balls(pos, r_k, density_kg_m3=grain_density)
+            platen = model.add_plane((0, 0, z_top), (0, 0, -1), fric=mat["wall_fric"])
+            if sim is None:
+                sim = Simulation(model, gen_params, **common)
+            else:
+                sim.rebuild()
+            info = compact_layer(sim, platen, tops[k], col["platen_speed_m_s"],
+                                 col["platen_max_pressure_Pa"] * math.pi * R ** 2, st, progress,
+                                 f"layer {k + 1}")
+            z_base = column_top(model)
+            layer_tops.append(z_base)
+            info.update(layer=k + 1, n_balls=int(n_k), target_top_mm=tops[k] * 1e3,
+                        relaxed_top_mm=z_base * 1e3)
+            layer_log.append(info)
+            log.info("layer %d: %s", k + 1, json.dumps(info))
+            first += n_k
+
+    # step 2: settle the column with the study's contact model
+    sim.params = params
+    sim.update_timestep()
+    sim.max_overlap_fraction = dem["max_overlap_fraction"]
+    ratio, fmax, settle_steps = _settle(sim, st["aratio_target"], st["max_steps"], progress,
+                                        "settling", check_every=1000, must_reach=False)
+    if ratio >= st["aratio_target"]:
+        # reported, not hidden: qa.json says the target was not reached
+        log.warning("settling: aratio %.3g above the target %.3g after %d steps "
+                    "(settling.max_steps)", ratio, st["aratio_target"], settle_steps)
+    height = column_top(model)
+    per_ball, n_contacts = sim.contact_count()
+    overlaps = _contact_overlaps(model)
+    qa = {
+        "n_balls": int(model.n_balls),
+        "radius_min_mm": float(model.radius_m.min() * 1e3),
+        "radius_max_mm": float(model.radius_m.max() * 1e3),
+        "grain_density_kg_m3": float(model.mass_kg[0] / (4.0 / 3.0 * np.pi * model.radius_m[0] ** 3)),
+        "height_mm": height * 1e3,
+        "mass_kg": float(model.mass_kg.sum()),
+        "porosity": float(porosity_profile(model, R, np.array([0.0, height]))[0]),
+        "porosity_per_layer": [float(p) for p in porosity_profile(
+            model, R, np.linspace(0.0, height, col["n_layers"] + 1))],
+        "coordination_number": float(2.0 * n_contacts / model.n_balls),
+        "mean_overlap_over_mean_radius": float(overlaps.mean() / model.radius_m.mean())
+        if overlaps.size else 0.0,
+        "aratio": ratio,
+        "aratio_target": st["aratio_target"],
+        "aratio_reached": bool(ratio < st["aratio_target"]),
+        "max_unbalanced_force_N": fmax,
+        "layer_tops_mm": [t * 1e3 for t in layer_tops],
+        "layers": layer_log,
+        "settling_steps": int(settle_steps),
+    }
+
+    # step 3: bonds, mould off, bottom fixed, gravity off, rest
+    qa["n_bonds"] = sim.install_bonds(mat["bond_gap_m"])
+    model.remove_wall(mould)
+    on_floor = model.pos_m[:, 2] - model.radius_m <= 1e-3 * model.radius_m.mean()
+    model.fixed[on_floor] = 1
+    model.vel_m_s[on_floor] = 0.0
+    model.angvel_rad_s[on_floor] = 0.0
+    sim.rebuild()                      # fixed-fixed pairs drop out of the list
+    sim.gravity[:] = 0.0
+    sim.cycle(st["rest_steps"])
+    model.vel_m_s[:] = 0.0             # the column is handed over at rest
+    model.angvel_rad_s[:] = 0.0
+    qa["n_fixed"] = int(on_floor.sum())
+    qa["n_bonds_after_rest"] = int(model.pair_bonded.sum())
+    qa["steps"] = int(model.step)
+    qa["wall_s"] = time.perf_counter() - t_wall
+    qa["column_top_m"] = column_top(model)
+    log.info("column ready: %s", json.dumps(qa))
+    return sim, qa
+
+
+def _contact_overlaps(model):
+    d = np.linalg.norm(model.pos_m[model.pair_j] - model.pos_m[model.pair_i], axis=1)
+    ov = model.radius_m[model.pair_i] + model.radius_m[model.pair_j] - d
+    return ov[ov > 0]
+
+
+def save_column(path, sim, qa, cfg, code_version):
+    """Write the settled sample with its provenance (config, seed, code version, units)."""
+    meta = {"stage": "packing", "config": cfg, "seed": int(cfg["seed"]),
+            "code_version": code_version, "column_top_m": qa["column_top_m"], "qa": qa}
+    save_state(path, sim, meta=meta)
+
+
+def run_packing(cfg, column_h5, qa_json):
+    """Rule entry point: make the column from a validated config, write both outputs."""
+    from . import code_version
+    from .atomic import atomic_write
+    from .config import si
+
+    sim, qa = make_column(si(cfg))
+    save_column(column_h5, sim, qa, cfg, code_version())
+    with atomic_write(qa_json) as fh:
+        json.dump(qa, fh, indent=2)
+    return qa

@@ -1,0 +1,26 @@
+# Protocol steps 1-3 (STUDY §3): layered packing, gravity settling, bonding and release.
+
+PACKING_TARGETS = [out("packing/column.h5"), out("packing/qa.json")]
+
+# Only what the sample depends on: changing e.g. an impact key does not redo the packing.
+PACKING_CONFIG = {k: config[k] for k in ("seed", "column", "material", "dem", "settling")}
+
+
+rule packing:
+    input:
+        # an imported packing (column.source: file) is a declared input
+        [config["column"]["source_file"]] if config["column"]["source"] == "file" else [],
+    output:
+        h5=out("packing/column.h5"),
+        qa=out("packing/qa.json"),
+    params:
+        cfg=PACKING_CONFIG,
+    log:
+        out("logs/packing.log"),
+    threads: 1
+    resources:
+        # measured: ~0.3 GB and ~10 min for the full 5225-ball column on one core
+        mem_mb=lambda wc: 500 + config["column"]["n_balls"] // 10,
+        runtime=lambda wc: 10 + config["column"]["n_balls"] // 200,
+    script:
+        "../scripts/packing.py"

@@ -1,0 +1,7 @@
+# Rule packing: the settled, bonded column (soilimpact.packing).
+from soilimpact.packing import run_packing
+from soilimpact.rulelog import rule_log
+
+with rule_log(snakemake.log[0]) as log:
+    qa = run_packing(dict(snakemake.config), snakemake.output.h5, snakemake.output.qa)
+    log.info("qa: %s", qa)
