@@ -39,7 +39,8 @@ CLOUD_POROSITY = 0.70   # porosity of the loose cloud a layer starts from (RSA j
 PLATEN_LIFT_M_S = 0.01   # the platen lifts off slowly so the layer is not thrown up
 GEN_EMOD_FACTOR = 0.1    # generation stage contact: E*/10 and ks = kn (see module doc)
 GEN_KS_OVER_KN = 1.0
-PLATEN_APPROACH = 10.0   # the platen approaches the cloud this many times faster
+PLATEN_APPROACH = 10.0   # the platen sweeps the cloud down this many times faster ...
+APPROACH_POROSITY = 0.5  # ... to the height of a loose pile of the layer
 PLATEN_HOLD_CHECKS = 10  # the pressure limit must hold this many checks (100 cycles apart)
 LAYER_ARATIO = 1e-2      # under the platen each layer relaxes to this ratio (or LAYER_MAX_STEPS)
 LAYER_MAX_STEPS = 100000
@@ -120,7 +121,8 @@ def _settle(sim, target, max_steps, progress_s, label, check_every=500, must_rea
     return ratio, fmax, sim.model.step - start
 
 
-def compact_layer(sim, platen, target_m, speed_m_s, max_force_N, st, progress_s, label):
+def compact_layer(sim, platen, target_m, approach_m, speed_m_s, max_force_N, st, progress_s,
+                  label):
     """Under-compaction of one layer: the platen comes down at ``speed_m_s`` to the
     layer's target height (or stops earlier when the layer pushes back with more than
     ``max_force_N``), holds while the layer relaxes under gravity with local damping, then
@@ -136,8 +138,9 @@ def compact_layer(sim, platen, target_m, speed_m_s, max_force_N, st, progress_s,
         # counts only when it holds at PLATEN_HOLD_CHECKS consecutive checks
         f_up = s.model.wforce_N[platen, 2]
         over[0] = over[0] + 1 if f_up > max_force_N else 0
-        # approach at PLATEN_APPROACH x speed until the platen first meets the layer
-        if f_up > 0.0:
+        # sweep the cloud down at PLATEN_APPROACH x speed to the height of a loose pile
+        # (porosity APPROACH_POROSITY), then compact at the compaction speed
+        if s.model.wpoint_m[platen, 2] <= approach_m:
             s.model.wvel_m_s[platen, 2] = -speed_m_s
         if s.model.wpoint_m[platen, 2] <= target_m:
             stopped_by.append("target height")
@@ -229,9 +232,12 @@ def make_column(cfg_si, meta=None, checkpoint=None):
                 sim = Simulation(model, gen_params, **common)
             else:
                 sim.rebuild()
-            info = compact_layer(sim, platen, tops[k], col["platen_speed_m_s"],
-                                 col["platen_max_pressure_Pa"] * math.pi * R ** 2, st, progress,
-                                 f"layer {k + 1}")
+            v_grains = float(np.sum(4.0 / 3.0 * np.pi * r_k ** 3))
+            approach = z_base + v_grains / ((1.0 - APPROACH_POROSITY) * math.pi * R ** 2)
+            info = compact_layer(sim, platen, tops[k], max(approach, tops[k]),
+                                 col["platen_speed_m_s"],
+                                 col["platen_max_pressure_Pa"] * math.pi * R ** 2, st,
+                                 progress, f"layer {k + 1}")
             z_base = column_top(model)
             layer_tops.append(z_base)
             info.update(layer=k + 1, n_balls=int(n_k), target_top_mm=tops[k] * 1e3,
@@ -240,7 +246,12 @@ def make_column(cfg_si, meta=None, checkpoint=None):
             log.info("layer %d: %s", k + 1, json.dumps(info))
             first += n_k
 
-    # step 2: settle the column with the study's contact model
+    # step 2: settle the column: first with the generation contact (30 times larger step),
+    # which lets surface balls roll into stable pockets quickly, then with the study's
+    # contact law until the target is met with it
+    pre_ratio, _, pre_steps = _settle(sim, st["aratio_target"], st["max_steps"], progress,
+                                      "pre-settling (generation contact)", check_every=1000,
+                                      must_reach=False)
     sim.params = params
     sim.update_timestep()
     sim.max_overlap_fraction = dem["max_overlap_fraction"]
@@ -261,8 +272,13 @@ def make_column(cfg_si, meta=None, checkpoint=None):
         "height_mm": height * 1e3,
         "mass_kg": float(model.mass_kg.sum()),
         "porosity": float(porosity_profile(model, R, np.array([0.0, height]))[0]),
+        # per layer: equal slabs below the free surface's roughness zone (one mean
+        # diameter under the top), where the porosity is that of the free surface, not of
+        # a layer; "porosity" is the whole column [0, height]
         "porosity_per_layer": [float(p) for p in porosity_profile(
-            model, R, np.linspace(0.0, height, col["n_layers"] + 1))],
+            model, R, np.linspace(0.0, height - 2.0 * model.radius_m.mean(),
+                                  col["n_layers"] + 1))],
+        "porosity_per_layer_zone_mm": [0.0, (height - 2.0 * model.radius_m.mean()) * 1e3],
         "coordination_number": float(2.0 * n_contacts / model.n_balls),
         "mean_overlap_over_mean_radius": float(overlaps.mean() / model.radius_m.mean())
         if overlaps.size else 0.0,
@@ -273,6 +289,8 @@ def make_column(cfg_si, meta=None, checkpoint=None):
         "layer_tops_mm": [t * 1e3 for t in layer_tops],
         "layers": layer_log,
         "settling_steps": int(settle_steps),
+        "pre_settling_steps": int(pre_steps),
+        "pre_settling_aratio": pre_ratio,
     }
 
     # step 3: bonds, mould off, bottom fixed, gravity off, rest
