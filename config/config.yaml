@@ -26,7 +26,7 @@ column:                         # soil sample (paper Table 2, STUDY §2)
   bulk_density_kg_m3: 1800.0    # Table 2 -> column mass 0.0848 kg
   n_balls: 5225                 # paper §3.1
   generation_porosity: 0.30     # Table 2: porosity of each freshly generated layer (PFC distribute)
-  relaxed_porosity_guess: 0.38  # used to size radii so 5225 relaxed balls fill the mould (STUDY §2)
+  relaxed_porosity_guess: 0.40  # sizes radii so 5225 relaxed balls fill the mould (STUDY §2: near 0.38; 0.40 measured at the platen pressure)
   radius_ratio: 1.3             # r_max / r_min, radii uniform in [r_min, 1.3 r_min] (STUDY §2)
   n_layers: 5                   # paper §3.1 five layers
   undercompaction_first: 0.10   # U_1 of Ladd (1978): first layer under-compacted by 10 %

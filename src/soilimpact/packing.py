@@ -109,11 +109,17 @@ def porosity_profile(model, mould_r_m, z_edges):
     return np.array(out)
 
 
-def _settle(sim, target, max_steps, progress_s, label, check_every=500, must_reach=True):
-    """Cycle until aratio < target; returns (aratio, max unbalanced force, steps)."""
-    start = sim.model.step
-    ok = sim.run(max_steps, stop=lambda s: s.model.step > start and s.unbalanced()[0] < target,
-                 check_every=check_every, progress=progress_s, label=label)
+def _settle(sim, target, max_steps, progress_s, label, check_every=500, must_reach=True,
+            start_step=None, checkpoint=None):
+    """Cycle until aratio < target; returns (aratio, max unbalanced force, steps).
+
+    start_step: where this stage began (a resumed stage began before the checkpoint).
+    """
+    start = sim.model.step if start_step is None else start_step
+    ok = sim.run(max_steps - (sim.model.step - start),
+                 stop=lambda s: s.model.step > start and s.unbalanced()[0] < target,
+                 check_every=check_every, progress=progress_s, label=label,
+                 checkpoint=checkpoint)
     ratio, fmax, _ = sim.unbalanced()
     if not ok and must_reach:
         raise RuntimeError(f"{label}: aratio {ratio:.3g} did not reach {target:g} within "
@@ -169,10 +175,13 @@ def _log_settle(sim, label):
              ratio, fmax)
 
 
-def make_column(cfg_si, meta=None, checkpoint=None):
+def make_column(cfg_si, checkpoint_path=None):
     """Protocol steps 1-3. ``cfg_si`` is the study config after config.si().
 
-    Returns (sim, qa dict). ``checkpoint`` (every_steps, callable) is passed to long runs.
+    Returns (sim, qa dict). With ``checkpoint_path`` the state is saved after each layer
+    and every ``dem.checkpoint_interval_steps`` cycles of the settling stages, and a run
+    started again resumes from the last checkpoint of the same configuration, ending
+    bit-identical to an uninterrupted run.
     """
     t_wall = time.perf_counter()
     col, mat, dem, st = cfg_si["column"], cfg_si["material"], cfg_si["dem"], cfg_si["settling"]
@@ -184,25 +193,16 @@ def make_column(cfg_si, meta=None, checkpoint=None):
                                      ks_over_kn=GEN_KS_OVER_KN)
     progress = dem["progress_interval_s"]
     rng = np.random.default_rng(int(cfg_si["seed"]) + int(cfg_si.get("replicate", 0)))
-
-    model = Model()
-    model.add_plane((0, 0, 0), (0, 0, 1), fric=mat["wall_fric"])                    # floor
-    mould = model.add_cylinder((0, 0, 0), (0, 0, 1), R, (-1.0, 10.0 * H), fric=mat["wall_fric"])
-
+    ck = Checkpointer(checkpoint_path, dem["checkpoint_interval_steps"], cfg_si) \
+        if checkpoint_path else None
+    settle_every = 1000                # settling checks aratio every this many cycles
     common = dict(gravity_m_s2=(0, 0, -st["gravity_m_s2"]), local_damping=st["local_damping"],
                   timestep_safety=dem["timestep_safety"], skin_m=dem["verlet_skin_m"],
                   max_overlap_fraction=3.0)            # generation clouds overlap by design
+    mould = 1                          # wall 0 is the floor, wall 1 the mould
+
     if col["source"] == "file":
-        table = np.loadtxt(col["source_file"], comments="#", ndmin=2)
-        if table.shape[1] != 4:
-            raise ValueError(f"column.source_file {col['source_file']}: expected 4 columns "
-                             f"x y z r (metres), found {table.shape[1]}")
-        radii = table[:, 3]
-        grain_density = mass_target / np.sum(4.0 / 3.0 * np.pi * radii ** 3)
-        model.add_balls(table[:, :3], radii, density_kg_m3=grain_density)
-        sim = Simulation(model, params, **common)
-        layer_tops = []
-        layer_log = []
+        radii = None
     else:
         rmin, rmax = radius_range(N, R, H, col["relaxed_porosity_guess"], col["radius_ratio"])
         radii = rng.uniform(rmin, rmax, N)
@@ -211,22 +211,51 @@ def make_column(cfg_si, meta=None, checkpoint=None):
                                           col["undercompaction_last"])
         counts = np.full(col["n_layers"], N // col["n_layers"])
         counts[: N % col["n_layers"]] += 1
-        log.info("packing: N=%d, r in [%.4g, %.4g] mm, grain density %.1f kg/m3, layer "
-                 "targets %s mm (U=%s)", N, rmin * 1e3, rmax * 1e3, grain_density,
-                 np.round(tops * 1e3, 2).tolist(), np.round(u, 3).tolist())
-        sim = None
-        first = 0
-        z_base = 0.0
-        layer_tops = []
-        layer_log = []
-        for k, n_k in enumerate(counts):
+
+    resumed = ck.load() if ck else None
+    if resumed is not None:
+        sim, prog = resumed
+        model = sim.model
+        rng.bit_generator.state = prog["rng_state"]
+        log.info("resumed from checkpoint %s at step %d (stage %s)", checkpoint_path,
+                 model.step, prog["stage"])
+    else:
+        model = Model()
+        model.add_plane((0, 0, 0), (0, 0, 1), fric=mat["wall_fric"])                # floor
+        model.add_cylinder((0, 0, 0), (0, 0, 1), R, (-1.0, 10.0 * H), fric=mat["wall_fric"])
+        prog = {"stage": "layers", "layers_done": 0, "layer_tops": [], "layer_log": [],
+                "z_base": 0.0}
+        if col["source"] == "file":
+            table = read_packing_table(col["source_file"], R)
+            radii_f = table[:, 3]
+            grain_density = mass_target / np.sum(4.0 / 3.0 * np.pi * radii_f ** 3)
+            model.add_balls(table[:, :3], radii_f, density_kg_m3=grain_density)
+            sim = Simulation(model, gen_params, **common)
+            prog["stage"] = "pre"
+            prog["stage_start"] = model.step
+        else:
+            sim = None
+            log.info("packing: N=%d, r in [%.4g, %.4g] mm, grain density %.1f kg/m3, layer "
+                     "targets %s mm (U=%s)", N, rmin * 1e3, rmax * 1e3, grain_density,
+                     np.round(tops * 1e3, 2).tolist(), np.round(u, 3).tolist())
+
+    def save(stage_sim=None):
+        if ck:
+            prog["rng_state"] = rng.bit_generator.state
+            ck.save(stage_sim or sim, prog)
+
+    if prog["stage"] == "layers":
+        for k in range(prog["layers_done"], len(counts)):
+            first = int(counts[:k].sum())
+            n_k = int(counts[k])
             r_k = radii[first:first + n_k]
+            z_base = prog["z_base"]
             # a loose cloud above the packing, clear of overlaps (random sequential addition)
             v_slab = np.sum(4.0 / 3.0 * np.pi * r_k ** 3) / (1.0 - CLOUD_POROSITY)
             h_slab = v_slab / (math.pi * (R - r_k.max()) ** 2)
             z_top = max(z_base + h_slab, tops[k] + 2.0 * r_k.max())
             pos = distribute_in_cylinder(rng, r_k, R, z_base, z_top)
-            idx = model.add_balls(pos, r_k, density_kg_m3=grain_density)
+            model.add_balls(pos, r_k, density_kg_m3=grain_density)
             platen = model.add_plane((0, 0, z_top), (0, 0, -1), fric=mat["wall_fric"])
             if sim is None:
                 sim = Simulation(model, gen_params, **common)
@@ -238,29 +267,44 @@ def make_column(cfg_si, meta=None, checkpoint=None):
                                  col["platen_speed_m_s"],
                                  col["platen_max_pressure_Pa"] * math.pi * R ** 2, st,
                                  progress, f"layer {k + 1}")
-            z_base = column_top(model)
-            layer_tops.append(z_base)
-            info.update(layer=k + 1, n_balls=int(n_k), target_top_mm=tops[k] * 1e3,
-                        relaxed_top_mm=z_base * 1e3)
-            layer_log.append(info)
+            prog["z_base"] = column_top(model)
+            prog["layer_tops"].append(prog["z_base"])
+            info.update(layer=k + 1, n_balls=n_k, target_top_mm=tops[k] * 1e3,
+                        relaxed_top_mm=prog["z_base"] * 1e3)
+            prog["layer_log"].append(info)
+            prog["layers_done"] = k + 1
             log.info("layer %d: %s", k + 1, json.dumps(info))
-            first += n_k
+            if k + 1 < len(counts):
+                save()
+        prog["stage"] = "pre"
+        prog["stage_start"] = model.step
+        save()
 
+    ckpt = (ck.every(settle_every), lambda s: save(s)) if ck else None
     # step 2: settle the column: first with the generation contact (30 times larger step),
     # which lets surface balls roll into stable pockets quickly, then with the study's
     # contact law until the target is met with it
-    pre_ratio, _, pre_steps = _settle(sim, st["aratio_target"], st["max_steps"], progress,
-                                      "pre-settling (generation contact)", check_every=1000,
-                                      must_reach=False)
-    sim.params = params
-    sim.update_timestep()
-    sim.max_overlap_fraction = dem["max_overlap_fraction"]
+    if prog["stage"] == "pre":
+        pre_ratio, _, pre_steps = _settle(sim, st["aratio_target"], st["max_steps"], progress,
+                                          "pre-settling (generation contact)",
+                                          check_every=settle_every, must_reach=False,
+                                          start_step=prog["stage_start"], checkpoint=ckpt)
+        prog.update(pre_ratio=pre_ratio, pre_steps=pre_steps, stage="settle",
+                    stage_start=model.step)
+        sim.params = params
+        sim.update_timestep()
+        sim.max_overlap_fraction = dem["max_overlap_fraction"]
+        save()
     ratio, fmax, settle_steps = _settle(sim, st["aratio_target"], st["max_steps"], progress,
-                                        "settling", check_every=1000, must_reach=False)
+                                        "settling", check_every=settle_every,
+                                        must_reach=False, start_step=prog["stage_start"],
+                                        checkpoint=ckpt)
     if ratio >= st["aratio_target"]:
         # reported, not hidden: qa.json says the target was not reached
         log.warning("settling: aratio %.3g above the target %.3g after %d steps "
                     "(settling.max_steps)", ratio, st["aratio_target"], settle_steps)
+    layer_tops, layer_log = prog["layer_tops"], prog["layer_log"]
+    pre_ratio, pre_steps = prog["pre_ratio"], prog["pre_steps"]
     height = column_top(model)
     per_ball, n_contacts = sim.contact_count()
     overlaps = _contact_overlaps(model)
@@ -308,10 +352,81 @@ def make_column(cfg_si, meta=None, checkpoint=None):
     qa["n_fixed"] = int(on_floor.sum())
     qa["n_bonds_after_rest"] = int(model.pair_bonded.sum())
     qa["steps"] = int(model.step)
-    qa["wall_s"] = time.perf_counter() - t_wall
+    qa["wall_s"] = time.perf_counter() - t_wall + prog.get("wall_s_before", 0.0)
     qa["column_top_m"] = column_top(model)
     log.info("column ready: %s", json.dumps(qa))
     return sim, qa
+
+
+def read_packing_table(path, mould_r_m):
+    """An imported packing ``x y z r`` (metres, whitespace, '#' comments), checked to fit
+    the mould (axis x = y = 0, floor z = 0); errors name the file."""
+    try:
+        table = np.loadtxt(path, comments="#", ndmin=2)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"column.source_file {path}: not a readable table x y z r: {exc}")
+    if table.shape[1] != 4 or table.shape[0] == 0:
+        raise ValueError(f"column.source_file {path}: expected rows of 4 numbers x y z r "
+                         f"(metres), found shape {table.shape}")
+    x, y, z, r = table.T
+    if np.any(r <= 0) or not np.all(np.isfinite(table)):
+        raise ValueError(f"column.source_file {path}: radii must be > 0 and values finite")
+    outside = np.hypot(x, y) + r > mould_r_m * (1 + 1e-9)
+    if outside.any() or np.any(z - r < -1e-9 * r.max()):
+        raise ValueError(f"column.source_file {path}: {int(outside.sum())} balls lie outside "
+                         f"the mould of radius {mould_r_m} m centred on x = y = 0, or below "
+                         "the floor z = 0")
+    return table
+
+
+class Checkpointer:
+    """Checkpoints of the packing: the full state plus where the protocol stood."""
+
+    def __init__(self, path, every_steps, cfg_si):
+        from . import __version__
+        self.path = path
+        self.every_steps = int(every_steps)
+        keys = ("seed", "replicate", "column", "material", "dem", "settling")
+        import hashlib
+        text = json.dumps({k: cfg_si.get(k) for k in keys} | {"version": __version__},
+                          sort_keys=True, default=str)
+        self.key = hashlib.sha256(text.encode()).hexdigest()
+        self.t0 = time.perf_counter()
+        self.wall_before = 0.0
+
+    def every(self, check_every):
+        """Checkpoint interval rounded up to whole check intervals (keeps resumed runs in
+        step with uninterrupted ones)."""
+        return max(1, -(-self.every_steps // check_every)) * check_every
+
+    def save(self, sim, prog):
+        prog["wall_s_before"] = self.wall_before + time.perf_counter() - self.t0
+        save_state(self.path, sim, meta={"stage": "packing-checkpoint", "config_key": self.key,
+                                         "progress": json.dumps(prog)})
+
+    def load(self):
+        """(sim, progress) from a checkpoint of this configuration, or None."""
+        import os
+        from .dem.io import StateFileError, load_state
+        if not os.path.exists(self.path):
+            return None
+        try:
+            sim, meta, _ = load_state(self.path)
+        except StateFileError as exc:
+            log.warning("ignoring unusable checkpoint: %s", exc)
+            return None
+        if meta.get("config_key") != self.key:
+            log.warning("ignoring checkpoint %s of another configuration", self.path)
+            return None
+        prog = json.loads(meta["progress"]) if isinstance(meta["progress"], str) \
+            else meta["progress"]
+        self.wall_before = prog.get("wall_s_before", 0.0)
+        return sim, prog
+
+    def remove(self):
+        import os
+        if os.path.exists(self.path):
+            os.remove(self.path)
 
 
 def _contact_overlaps(model):
@@ -327,14 +442,19 @@ def save_column(path, sim, qa, cfg, code_version):
     save_state(path, sim, meta=meta)
 
 
-def run_packing(cfg, column_h5, qa_json):
-    """Rule entry point: make the column from a validated config, write both outputs."""
+def run_packing(cfg, column_h5, qa_json, checkpoint_path=None):
+    """Rule entry point: make the column from a validated config, write both outputs
+    (each atomically), then drop the checkpoint."""
     from . import code_version
     from .atomic import atomic_write
     from .config import si
 
-    sim, qa = make_column(si(cfg))
+    sim, qa = make_column(si(cfg), checkpoint_path=checkpoint_path)
     save_column(column_h5, sim, qa, cfg, code_version())
     with atomic_write(qa_json) as fh:
         json.dump(qa, fh, indent=2)
+    if checkpoint_path:
+        import os
+        if os.path.exists(checkpoint_path):
+            os.remove(checkpoint_path)
     return qa

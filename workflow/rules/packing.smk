@@ -15,6 +15,8 @@ rule packing:
         qa=out("packing/qa.json"),
     params:
         cfg=PACKING_CONFIG,
+        # not an output: survives a killed job so a rerun resumes (--rerun-incomplete)
+        checkpoint=out("packing/column.ckpt.h5"),
     log:
         out("logs/packing.log"),
     threads: 1

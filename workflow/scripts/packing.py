@@ -3,5 +3,6 @@ from soilimpact.packing import run_packing
 from soilimpact.rulelog import rule_log
 
 with rule_log(snakemake.log[0]) as log:
-    qa = run_packing(dict(snakemake.config), snakemake.output.h5, snakemake.output.qa)
+    qa = run_packing(dict(snakemake.config), snakemake.output.h5, snakemake.output.qa,
+                     checkpoint_path=snakemake.params.checkpoint)
     log.info("qa: %s", qa)
