@@ -114,12 +114,27 @@ def _settle(sim, target, max_steps, progress_s, label, check_every=500, must_rea
     """Cycle until aratio < target; returns (aratio, max unbalanced force, steps).
 
     start_step: where this stage began (a resumed stage began before the checkpoint).
+    Logs step, simulated time, aratio, rate and ETA every ``progress_s`` seconds.
     """
     start = sim.model.step if start_step is None else start_step
-    ok = sim.run(max_steps - (sim.model.step - start),
-                 stop=lambda s: s.model.step > start and s.unbalanced()[0] < target,
-                 check_every=check_every, progress=progress_s, label=label,
-                 checkpoint=checkpoint)
+    t0 = time.perf_counter()
+    step0 = sim.model.step
+    last = [t0]
+
+    def done(s):
+        ratio = s.unbalanced()[0]
+        now = time.perf_counter()
+        if progress_s is not None and now - last[0] >= progress_s:
+            last[0] = now
+            rate = (s.model.step - step0) / max(now - t0, 1e-9)
+            left = max_steps - (s.model.step - start)
+            log.info("%s: step %d, t = %.6g s, aratio %.3g (target %.3g), %.0f steps/s, "
+                     "ETA at most %.0f s", label, s.model.step, s.model.time_s, ratio, target,
+                     rate, left / max(rate, 1e-9))
+        return s.model.step > start and ratio < target
+
+    ok = sim.run(max_steps - (sim.model.step - start), stop=done, check_every=check_every,
+                 label=label, checkpoint=checkpoint)
     ratio, fmax, _ = sim.unbalanced()
     if not ok and must_reach:
         raise RuntimeError(f"{label}: aratio {ratio:.3g} did not reach {target:g} within "
@@ -167,12 +182,6 @@ def compact_layer(sim, platen, target_m, approach_m, speed_m_s, max_force_N, st,
     return {"platen_stopped_by": stopped_by[0] if stopped_by else "max_steps",
             "platen_height_mm": float(m.wpoint_m[platen, 2] * 1e3),
             "platen_force_N": force, "aratio": ratio}
-
-
-def _log_settle(sim, label):
-    ratio, fmax, _ = sim.unbalanced()
-    log.info("%s: step %d, aratio %.3g, max unbalanced force %.3g N", label, sim.model.step,
-             ratio, fmax)
 
 
 def make_column(cfg_si, checkpoint_path=None):
