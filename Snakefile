@@ -9,6 +9,8 @@ from snakemake.utils import validate
 
 configfile: "config/config.yaml"
 
+report: "workflow/report/workflow.rst"
+
 try:
     from soilimpact.config import ConfigError, check_consistency, validate_schema
 except ImportError as err:
@@ -35,8 +37,8 @@ wildcard_constraints:
 include: "workflow/rules/common.smk"
 include: "workflow/rules/theory.smk"
 include: "workflow/rules/packing.smk"
-# Other stages add their include here (packing.smk, impact.smk, figures.smk), each with
-# its targets added to `rule all` below.
+include: "workflow/rules/impact.smk"
+include: "workflow/rules/figures.smk"
 
 
 rule all:
@@ -44,3 +46,5 @@ rule all:
     input:
         THEORY_TARGETS,
         PACKING_TARGETS,
+        IMPACT_TARGETS,
+        FIGURES_TARGETS,

@@ -12,7 +12,7 @@
 #   impact.impactor_radius_mm 40 -> 20, impact.impactor_n_pebbles 4319 -> 600
 #   impact.impactor_mass_kg 0.085 -> 0.00814: keeps the paper's impactor mass = column
 #       mass (Table 2: 0.085 kg each); column mass = 1800 kg/m^3 * pi 6^2 40 mm^3
-#   settling.max_steps 3000000 -> 300000, settling.rest_steps 20000 -> 5000
+#   settling.max_steps 3000000 -> 300000, settling.rest_steps 50000 -> 20000
 # The DEM developers may tune these further; keep this header in step.
 
 outdir: results_ci              # REDUCED run: outputs apart from results/
@@ -74,7 +74,8 @@ settling:                       # protocol step 2 (STUDY §3)
   local_damping: 0.7            # local (non-viscous) damping, quasi-static stages only
   aratio_target: 1.0e-5         # PFC solve aratio (dimensionless)
   max_steps: 300000             # REDUCED (3000000); stop with an error if not reached
-  rest_steps: 5000              # REDUCED (20000); step 3: rest after bonding and mould removal
+  rest_steps: 20000             # REDUCED (50000); step 3: rest after bonding and mould removal, at most
+  rest_velocity_m_s: 5.0e-5       # step 3: the rest ends once no ball is faster than this
 
 impact:                         # protocol step 4 (STUDY §3)
   impactor_shape: clump         # clump (paper) | flat (exact rigid disc face)

@@ -63,7 +63,8 @@ settling:                       # protocol step 2 (STUDY §3)
   local_damping: 0.7            # local (non-viscous) damping, quasi-static stages only
   aratio_target: 1.0e-5         # PFC solve aratio (dimensionless)
   max_steps: 3000000            # stop with an error if not reached
-  rest_steps: 20000             # step 3: rest after bonding and mould removal (gravity off)
+  rest_steps: 50000             # step 3: rest after bonding and mould removal (gravity off), at most
+  rest_velocity_m_s: 5.0e-5       # step 3: the rest ends once no ball is faster than this
 
 impact:                         # protocol step 4 (STUDY §3)
   impactor_shape: clump         # clump (paper) | flat (exact rigid disc face)

@@ -353,9 +353,25 @@ def make_column(cfg_si, checkpoint_path=None):
     model.fixed[on_floor] = 1
     model.vel_m_s[on_floor] = 0.0
     model.angvel_rad_s[on_floor] = 0.0
-    sim.rebuild()                      # fixed-fixed pairs drop out of the list
+    # pairs of two fixed balls leave the contact list (they exert nothing): their bonds go
+    both_fixed = (model.fixed[model.pair_i] > 0) & (model.fixed[model.pair_j] > 0)
+    model.pair_bonded[both_fixed] = 0
+    qa["n_bonds_fixed_pairs_dropped"] = int(both_fixed.sum())
+    sim.rebuild()
     sim.gravity[:] = 0.0
-    sim.cycle(st["rest_steps"])
+    # rest: with gravity gone the column gives back the strain energy of its own weight;
+    # local damping (quasi-static stage) until no ball moves faster than the rest speed
+    v_rest = st["rest_velocity_m_s"]
+    step_before_rest = model.step
+    at_rest = sim.run(st["rest_steps"], check_every=200, label="rest",
+                      stop=lambda s: s.model.step > 0 and
+                      float(np.abs(s.model.vel_m_s).max()) < v_rest)
+    qa["rest_steps"] = int(model.step - step_before_rest)
+    qa["at_rest"] = bool(at_rest)
+    qa["max_speed_after_rest_m_s"] = float(np.abs(model.vel_m_s).max())
+    if not at_rest:
+        log.warning("rest: fastest ball still at %.3g m/s after %d steps (settling.rest_steps)",
+                    qa["max_speed_after_rest_m_s"], st["rest_steps"])
     model.vel_m_s[:] = 0.0             # the column is handed over at rest
     model.angvel_rad_s[:] = 0.0
     qa["n_fixed"] = int(on_floor.sum())

@@ -15,7 +15,9 @@ THEORY_TARGETS = [
 
 rule theory_table:
     output:
-        csv=out("theory/table1.csv"),
+        csv=report(out("theory/table1.csv"), caption="../report/table1.rst",
+                   category="Tables", subcategory="Theory",
+                   labels={"table": "Table 1", "format": "CSV"}),
         md=out("theory/table1.md"),
     params:
         paper=PAPER_PARAMS,
@@ -33,7 +35,9 @@ rule theory_table:
 
 rule fig2:
     output:
-        png=out("figures/fig2_theory.png"),
+        png=report(out("figures/fig2_theory.png"), caption="../report/fig2.rst",
+                   category="Figures", subcategory="Theory",
+                   labels={"figure": "Fig. 2", "content": "Eqs. 12 and 17 vs v0"}),
         pdf=out("figures/fig2_theory.pdf"),
     params:
         paper=PAPER_PARAMS,

@@ -200,7 +200,7 @@ properties:
     description: Protocol steps 2 and 3, gravity settling and release (paper §3.1; STUDY §3).
     type: object
     additionalProperties: false
-    required: [gravity_m_s2, local_damping, aratio_target, max_steps, rest_steps]
+    required: [gravity_m_s2, local_damping, aratio_target, max_steps, rest_steps, rest_velocity_m_s]
     properties:
       gravity_m_s2:
         description: Gravitational acceleration during settling in m/s^2 (9.81); > 0.
@@ -217,9 +217,12 @@ properties:
         description: Settling steps allowed before the run stops with an error, integer >= 1.
         $ref: "#/$defs/positive_integer"
       rest_steps:
-        description: Steps of rest after bonding and mould removal with gravity off (STUDY §3 step 3), integer >= 0.
+        description: Protocol step 3, at most this many cycles of rest after bonding, mould removal and gravity off; the rest ends earlier once no ball moves faster than settling.rest_velocity_m_s.
         type: integer
         minimum: 0
+      rest_velocity_m_s:
+        description: Protocol step 3, the rest ends once no ball moves faster than this, m/s (not in the paper); > 0.
+        $ref: "#/$defs/positive_number"
 
   impact:
     description: Protocol step 4, the impact (paper §3.2, Table 2; STUDY §3).

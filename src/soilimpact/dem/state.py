@@ -121,7 +121,12 @@ class Model:
         self.force_N = cat([self.force_N, _f(n, 3)])
         self.torque_N_m = cat([self.torque_N_m, _f(n, 3)])
         self.wshear_N = cat([self.wshear_N, _f(n, self.n_walls, 3)])
-        self.invalidate_contacts()
+        # existing contacts (and bonds) keep their indices; the new balls' infinite
+        # reference position forces a neighbour rebuild, which finds their contacts
+        if self.pos_ref_m.shape[0] == start and start > 0:
+            self.pos_ref_m = cat([self.pos_ref_m, np.full((n, 3), np.inf)])
+        else:
+            self.invalidate_contacts()
         return np.arange(start, start + n)
 
     def add_clump(self, pebble_pos_m, pebble_radius_m, mass_kg, centre_m, inertia_tensor_kg_m2):
@@ -145,7 +150,9 @@ class Model:
         self.bmass_kg = np.concatenate([self.bmass_kg, [float(mass_kg)]])
         self.binertia_kg_m2 = np.concatenate([self.binertia_kg_m2, principal[None]])
         n = pebble_radius_m.shape[0]
-        self._append_balls(pebble_pos_m, pebble_radius_m, np.full(n, float(mass_kg)), _f(n),
+        # a pebble's own inertia is never used (its clump rotates); 0.4 M r^2 keeps it finite
+        self._append_balls(pebble_pos_m, pebble_radius_m, np.full(n, float(mass_kg)),
+                           0.4 * float(mass_kg) * pebble_radius_m ** 2,
                            np.full(n, b, np.int64), offset, np.zeros(n, np.uint8))
         return b
 

@@ -1,0 +1,801 @@
+"""The impact stage (STUDY §3 step 4 and §4): a rigid tamper dropped on the bonded column.
+
+Scenario. The settled, bonded column of the packing stage (``packing/column.h5``: axis
+along z through x = y = 0, floor plane at z = 0, bottom balls fixed, at rest) receives an
+impactor whose bottom face is ``drop_gap`` (50 mm) above the column top, moving down at v0.
+Gravity is zero and local damping off (paper §3.2, STUDY §3). The impactor is
+
+* ``clump`` (paper §3.1): a rigid clump of overlapping pebbles on a regular lattice that
+  fills a cylinder of the impactor's radius and thickness, the lattice being the one whose
+  pebble count is nearest to ``impactor_n_pebbles`` (``pebble_lattice``); its mass
+  properties come from ``clump.mass_properties_voxel`` with the prescribed mass; or
+* ``flat``: an exact rigid disc face of the impactor's radius (``Model.add_disc`` with the
+  impactor's mass: a free translating wall).
+
+With ``free_flight_skip`` the force-free flight is advanced analytically (uniform motion:
+no gravity, nothing in the way, the column at rest) to 1 mm above the column top and the
+skipped time is added to the clock and recorded.
+
+Run. (1) approach until first contact (contact force on the impactor > 0); (2) loading
+until the impactor's downward velocity first reaches zero (vz >= 0: the "zero-velocity
+instant", the paper's end of the impact); (3) on until the impactor has separated (no
+impactor-ball contact force) and the column is at rest (its fastest ball that touches
+another is below ``rest_velocity``; lone grains fly on for ever without gravity), or until
+``max_time`` after first contact. A time series is
+sampled every ``sample_steps`` cycles (the stop conditions are checked at the same
+instants); snapshots of every ball are kept at the start, first contact, zero velocity and
+the end. ``measure.py`` turns them into the metrics (definitions there).
+
+Outputs (``impact_job``): ``run.h5`` (time series, snapshots, provenance), ``run.xdmf``
+beside it (ParaView opens the snapshots) and ``metrics.json``, each written atomically.
+"""
+import json
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass, field
+
+import h5py
+import numpy as np
+
+from . import measure
+from .atomic import atomic_write
+from .config import si
+from .dem import ContactParams, Simulation
+from .dem import energy as en
+from .dem.clump import mass_properties_voxel
+from .dem.io import load_state, write_xdmf
+
+log = logging.getLogger("soilimpact.impact")
+
+CLEARANCE_M = 1e-3        # the free-flight skip stops the impactor this far above the top
+PEBBLE_RATIO = 0.8        # pebble radius / in-plane lattice spacing (neighbours overlap)
+SAMPLE_STEPS = 100        # time-series interval = stop-condition check interval, cycles
+REST_ARATIO = 1e-3        # a column handed over with a larger unbalanced-force ratio is
+                          # reported as not at rest (what the free-flight skip assumes)...
+REST_FORCE_FRACTION = 1e-2  # ... if its largest unbalanced force also exceeds this
+                          # fraction of a mean grain's weight (forces ~0: ratio meaningless)
+LATTICES = ("triangular", "square")   # in-plane lattices tried; layers stacked straight
+RUN_FORMAT = "soilimpact-impact-run"
+
+
+
+# --------------------------------------------------------------------------- impactor
+def _lattice_points(kind, rho_max):
+    """Points (x, y) of a unit lattice with a point at the origin, covering the disc of
+    radius rho_max (the index parallelogram's inscribed circle is sqrt(3)/2 n wide)."""
+    n = int(rho_max / 0.85) + 2
+    i, j = np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1), indexing="ij")
+    if kind == "triangular":
+        x, y = i + 0.5 * j, (math.sqrt(3.0) / 2.0) * j
+    else:
+        x, y = i.astype(float), j.astype(float)
+    return x.ravel(), y.ravel()
+
+
+def pebble_lattice(radius_m, thickness_m, target_n, ratio=PEBBLE_RATIO, max_layers=60):
+    """Pebble centres filling a cylinder, the regular lattice nearest to ``target_n`` pebbles.
+
+    Lattice: ``n_layers`` identical horizontal layers stacked straight above each other at
+    ``layer_spacing`` c; each layer is a triangular (hexagonal) or square lattice of spacing
+    a with a point on the axis, keeping the points within R - r_p of the axis; pebble radius
+    r_p = ratio * a (ratio 0.8: neighbours overlap by 0.6 a), so the union of pebbles fills
+    the cylinder exactly in thickness ((n_layers - 1) c + 2 r_p = thickness) and reaches R
+    at most radially. Searched: both lattices, 2..max_layers layers, a such that
+    0.7 <= c/a <= 1.4 (layers overlap: c < 2 r_p). Chosen: the count nearest the target,
+    then the triangular lattice (a smoother face: its hollows are shallower), then the most
+    nearly isotropic spacing (c/a nearest 1).
+
+    Returns (centres (n, 3) with the bottom face at z = 0 and the axis at x = y = 0,
+    pebble radius, info dict).
+    """
+    R, T, N = float(radius_m), float(thickness_m), int(target_n)
+    best = None
+    a_min = 0.6 * T / (max_layers - 1 + 2.0 * ratio)
+    for kind in LATTICES:
+        x, y = _lattice_points(kind, R / a_min)
+        norms = np.sort(np.hypot(x, y))
+        for nz in range(2, max_layers + 1):
+            a0 = T / (nz - 1 + 2.0 * ratio)
+            a = np.linspace(0.6 * a0, 1.6 * a0, 2001)
+            c = (T - 2.0 * ratio * a) / (nz - 1)
+            ok = (c > 0) & (c / a >= 0.7) & (c / a <= 1.4) & (c < 2.0 * ratio * a)
+            if not ok.any():
+                continue
+            a, c = a[ok], c[ok]
+            counts = nz * np.searchsorted(norms, (R - ratio * a) / a * (1 + 1e-12), "right")
+            score = np.abs(c / a - 1.0)
+            for q in np.flatnonzero(np.abs(counts - N) == np.abs(counts - N).min()):
+                key = (abs(int(counts[q]) - N), LATTICES.index(kind), float(score[q]))
+                if best is None or key < best[0]:
+                    best = (key, kind, nz, float(a[q]), float(c[q]), int(counts[q]))
+    if best is None:
+        raise ValueError(f"no pebble lattice fits a cylinder R={R} m, T={T} m")
+    _, kind, nz, a, c, count = best
+    rp = ratio * a
+    x, y = _lattice_points(kind, R / a)
+    keep = np.hypot(x, y) <= (R - rp) / a * (1 + 1e-12)
+    xy = np.stack([x[keep], y[keep]], axis=1) * a
+    centres = np.concatenate([np.column_stack([xy, np.full(len(xy), rp + k * c)])
+                              for k in range(nz)])
+    if centres.shape[0] != count:
+        raise AssertionError("pebble lattice count mismatch")
+    info = {"lattice": kind, "n_layers": nz, "spacing_m": a, "layer_spacing_m": c,
+            "pebble_radius_m": rp, "pebble_ratio": ratio, "n_pebbles": count,
+            "target_n_pebbles": N, "face_hollow_depth_m": _hollow_depth(kind, a, rp)}
+    return centres, rp, info
+
+
+def _hollow_depth(kind, a, rp):
+    """Depth of the face's deepest hollow (the centre of a lattice cell) below the pebble
+    tips: rp - sqrt(rp^2 - q^2), q = distance of that centre from the nearest pebbles."""
+    q = a / math.sqrt(3.0) if kind == "triangular" else a / math.sqrt(2.0)
+    return float(rp - math.sqrt(max(rp * rp - q * q, 0.0)))
+
+
+@dataclass
+class Impactor:
+    """Handle on the impactor inside a Model: a clump (``body``) or a massive disc wall."""
+    shape: str
+    mass_kg: float
+    radius_m: float
+    thickness_m: float
+    body: int = -1
+    wall: int = -1
+    pebbles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    pebble_radius_m: float = 0.0
+    info: dict = field(default_factory=dict)
+    quat0: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+
+    @property
+    def n_pebbles(self):
+        return int(self.pebbles.shape[0])
+
+    def bottom_z(self, m):
+        """Height of the impactor's lowest point."""
+        if self.shape == "flat":
+            return float(m.wpoint_m[self.wall, 2])
+        return float((m.pos_m[self.pebbles, 2] - m.radius_m[self.pebbles]).min())
+
+    def centre_z(self, m):
+        if self.shape == "flat":
+            return float(m.wpoint_m[self.wall, 2] + 0.5 * self.thickness_m)
+        return float(m.bpos_m[self.body, 2])
+
+    def velocity(self, m):
+        return (m.wvel_m_s[self.wall] if self.shape == "flat" else m.bvel_m_s[self.body]).copy()
+
+    def force(self, m):
+        """Contact force of the balls on the impactor in the last cycle (N, +z up)."""
+        if self.shape == "flat":
+            return m.wforce_N[self.wall].copy()
+        return m.force_N[self.pebbles].sum(axis=0)
+
+    def n_contacts(self, m):
+        """Column balls touching the impactor (overlap > 0)."""
+        if self.shape == "flat":
+            w = self.wall
+            rel = m.pos_m - m.wpoint_m[w]
+            s = rel @ m.wdir[w]
+            radial2 = (rel ** 2).sum(axis=1) - s ** 2
+            touch = (m.body < 0) & (s < m.radius_m) & (s >= -m.radius_m) & \
+                (radial2 <= m.wradius_m[w] ** 2)
+            return int(touch.sum())
+        bi = m.body[m.pair_i]
+        bj = m.body[m.pair_j]
+        sel = (bi == self.body) ^ (bj == self.body)
+        pi, pj = m.pair_i[sel], m.pair_j[sel]
+        d2 = ((m.pos_m[pj] - m.pos_m[pi]) ** 2).sum(axis=1)
+        return int((d2 < (m.radius_m[pi] + m.radius_m[pj]) ** 2).sum())
+
+    def tilt_rad(self, m):
+        """Rotation angle of the clump since it was built (0 for the disc)."""
+        if self.shape == "flat":
+            return 0.0
+        dot = abs(float(m.bquat[self.body] @ self.quat0))
+        return 2.0 * math.acos(min(dot, 1.0))
+
+    def translate_z(self, m, dz):
+        """Move the impactor rigidly along z (set-up only; rebuild neighbours after)."""
+        if self.shape == "flat":
+            m.wpoint_m[self.wall, 2] += dz
+        else:
+            m.bpos_m[self.body, 2] += dz
+            m.pos_m[self.pebbles, 2] += dz
+
+    def describe(self):
+        d = {"shape": self.shape, "mass_kg": self.mass_kg, "radius_m": self.radius_m,
+             "thickness_m": self.thickness_m, "n_pebbles": self.n_pebbles,
+             "pebble_radius_m": self.pebble_radius_m}
+        d.update(self.info)
+        return d
+
+
+def add_impactor(model, impact_si, column_top_m, v0_m_s, fric, axis_xy=(0.0, 0.0)):
+    """Add the impactor to ``model``: bottom face ``drop_gap_m`` above ``column_top_m``,
+    velocity (0, 0, -v0). ``impact_si`` is the config's impact section after ``si``.
+
+    The column's contact list (its bonds and contact histories) is kept by the engine; the
+    pebbles enter it at the next neighbour build (construct the Simulation after this call).
+    """
+    shape = impact_si["impactor_shape"]
+    R = float(impact_si["impactor_radius_m"])
+    T = float(impact_si["impactor_thickness_m"])
+    M = float(impact_si["impactor_mass_kg"])
+    face_z = float(column_top_m + impact_si["drop_gap_m"])
+    x0, y0 = axis_xy
+    if shape == "flat":
+        w = model.add_disc((x0, y0, face_z), (0.0, 0.0, -1.0), R, velocity_m_s=(0, 0, -v0_m_s),
+                           fric=fric, mass_kg=M)
+        return Impactor("flat", M, R, T, wall=w, info={"face": "exact rigid disc"})
+    if shape != "clump":
+        raise ValueError(f"impact.impactor_shape: unknown shape {shape!r} (clump | flat)")
+    centres, rp, info = pebble_lattice(R, T, impact_si["impactor_n_pebbles"])
+    centres = centres + np.array([x0, y0, face_z])
+    voxel = min(rp, info["spacing_m"], info["layer_spacing_m"]) / 5.0
+    mass, com, tensor, volume = mass_properties_voxel(centres, rp, voxel, mass_kg=M)
+    # The lattice is symmetric about its axis and its mid-plane, so the exact centre of mass
+    # is the geometric centre and the principal axes are z and any in-plane pair; the voxel
+    # sums are off by a fraction of a voxel (the grid is not centred). Shift the tensor to
+    # the true centre (parallel axes) and symmetrise it in the plane.
+    centre = np.array([x0, y0, face_z + 0.5 * T])
+    d = com - centre
+    tensor = tensor + mass * (float(d @ d) * np.eye(3) - np.outer(d, d))
+    i_plane = 0.5 * (tensor[0, 0] + tensor[1, 1])
+    tensor = np.diag([i_plane, i_plane, tensor[2, 2]])
+    info.update({"voxel_m": voxel, "union_volume_m3": volume,
+                 "union_volume_fraction": volume / (math.pi * R * R * T),
+                 "density_kg_m3": mass / volume, "centre_of_mass_m": centre.tolist(),
+                 "voxel_centre_of_mass_offset_m": float(np.linalg.norm(d)),
+                 "principal_inertia_kg_m2": np.diag(tensor).tolist()})
+    # appending keeps the column's contacts and bonds; the pebbles join at the next rebuild
+    b = model.add_clump(centres, rp, mass, centre, tensor)
+    pebbles = np.flatnonzero(model.body == b)
+    model.bvel_m_s[b] = (0.0, 0.0, -v0_m_s)
+    model.vel_m_s[pebbles] = (0.0, 0.0, -v0_m_s)
+    imp = Impactor("clump", mass, R, T, body=b, pebbles=pebbles, pebble_radius_m=rp, info=info,
+                   quat0=model.bquat[b].copy())
+    log.info("impactor: clump of %d pebbles (target %d), %s lattice, %d layers, a = %.3f mm, "
+             "c = %.3f mm, r_p = %.3f mm, face hollows %.3f mm deep, density %.1f kg/m3",
+             imp.n_pebbles, info["target_n_pebbles"], info["lattice"], info["n_layers"],
+             info["spacing_m"] * 1e3, info["layer_spacing_m"] * 1e3, rp * 1e3,
+             info["face_hollow_depth_m"] * 1e3, info["density_kg_m3"])
+    return imp
+
+
+# --------------------------------------------------------------------------- the run
+def _floor_z(m):
+    for w in range(m.n_walls):
+        if m.wactive[w] and m.wkind[w] == 0 and m.wdir[w, 2] > 0.99:
+            return float(m.wpoint_m[w, 2])
+    return 0.0
+
+
+@dataclass
+class ImpactRun:
+    """What ``run_impact`` returns: time series, snapshots, events, energies."""
+    series: dict
+    snapshots: dict
+    events: dict
+    energy_start: np.ndarray
+    energy_end: np.ndarray
+    n_column: int
+    length0_m: float
+    floor_z: float
+    free_flight_skipped_s: float
+    stop_reason: str
+    steps: int
+    dt_s: float
+    wall_s: float
+    n_rebuilds: int = 0
+    lost_bonds: int = 0
+
+
+SERIES_UNITS = {
+    "time_s": "s", "step": "1", "dt_s": "s", "phase": "1 (0 approach, 1 loading, 2 after)",
+    "impactor_z_m": "m", "impactor_bottom_z_m": "m", "impactor_vz_m_s": "m/s",
+    "impactor_force_x_N": "N", "impactor_force_y_N": "N", "impactor_force_z_N": "N",
+    "impactor_force_mean_z_N": "N", "impactor_tilt_rad": "rad", "penetration_m": "m",
+    "n_contacts": "1", "n_impactor_contacts": "1", "n_bonds": "1",
+    "max_ball_speed_m_s": "m/s", "energy_balance_total_J": "J",
+}
+for _name in en.NAMES:
+    SERIES_UNITS[f"energy_{_name}"] = "J"
+
+
+class _Recorder:
+    """Samples the time series and evaluates the phase's stop condition (a ``stop`` of
+    Simulation.run, called every ``check_every`` cycles)."""
+
+    def __init__(self, sim, imp, n_column, length0_m, floor_z, sample_steps):
+        self.sim, self.imp, self.nc = sim, imp, n_column
+        self.L0, self.floor_z, self.every = length0_m, floor_z, int(sample_steps)
+        self.series = {k: [] for k in SERIES_UNITS}
+        self.last_step = None
+        self.phase = 0
+        self.prev_v = None
+        self.prev_t = None
+        self.contact_gap_m = (measure.CONTACT_GAP_DIAMETERS
+                              * measure.mean_diameter(sim.model.radius_m[:n_column]))
+
+    def record(self, force=False):
+        sim, m, imp = self.sim, self.sim.model, self.imp
+        if not force and self.last_step is not None and m.step - self.last_step < self.every:
+            return
+        if self.last_step == m.step:
+            return
+        self.last_step = m.step
+        f = imp.force(m)
+        v = imp.velocity(m)
+        s = self.series
+        s["time_s"].append(m.time_s)
+        s["step"].append(m.step)
+        s["dt_s"].append(sim.dt_s)
+        s["phase"].append(self.phase)
+        s["impactor_z_m"].append(imp.centre_z(m))
+        bottom = imp.bottom_z(m)
+        s["impactor_bottom_z_m"].append(bottom)
+        s["impactor_vz_m_s"].append(float(v[2]))
+        s["impactor_force_x_N"].append(float(f[0]))
+        s["impactor_force_y_N"].append(float(f[1]))
+        s["impactor_force_z_N"].append(float(f[2]))
+        if self.prev_t is not None and m.time_s > self.prev_t:
+            fm = imp.mass_kg * (v[2] - self.prev_v) / (m.time_s - self.prev_t)
+        else:
+            fm = 0.0
+        s["impactor_force_mean_z_N"].append(float(fm))
+        self.prev_v, self.prev_t = float(v[2]), m.time_s
+        s["impactor_tilt_rad"].append(imp.tilt_rad(m))
+        s["penetration_m"].append(self.L0 - (bottom - self.floor_z))
+        s["n_contacts"].append(sim.contact_count()[1])
+        s["n_impactor_contacts"].append(imp.n_contacts(m))
+        s["n_bonds"].append(int(m.pair_bonded.sum()))
+        free = m.fixed[: self.nc] == 0
+        sp = np.linalg.norm(m.vel_m_s[: self.nc][free], axis=1)
+        s["max_ball_speed_m_s"].append(float(sp.max()) if sp.size else 0.0)
+        for k, name in enumerate(en.NAMES):
+            s[f"energy_{name}"].append(float(sim.energy[k]))
+        s["energy_balance_total_J"].append(float(en.balance_total(sim.energy)))
+
+    def in_contact(self):
+        return bool(np.any(self.imp.force(self.sim.model) != 0.0))
+
+    def column_at_rest(self, rest_velocity):
+        """The column is at rest: every free column ball that touches another (gap within
+        the contact tolerance of measure.py, or bonded) is slower than ``rest_velocity``.
+        Balls touching nothing fly at constant velocity without gravity and would never
+        come to rest; they are left out (splashed grains)."""
+        m, nc = self.sim.model, self.nc
+        sel = (m.pair_i < nc) & (m.pair_j < nc)
+        pi, pj = m.pair_i[sel], m.pair_j[sel]
+        bonded = m.pair_bonded[sel] > 0
+        d2 = ((m.pos_m[pj] - m.pos_m[pi]) ** 2).sum(axis=1)
+        touch = bonded | (d2 <= (m.radius_m[pi] + m.radius_m[pj] + self.contact_gap_m) ** 2)
+        n_touch = np.bincount(pi[touch], minlength=nc) + np.bincount(pj[touch], minlength=nc)
+        part = (n_touch > 0) & (m.fixed[:nc] == 0)
+        if not part.any():
+            return True
+        return float(np.linalg.norm(m.vel_m_s[:nc][part], axis=1).max()) < rest_velocity
+
+    def arrays(self):
+        out = {}
+        for k, v in self.series.items():
+            dtype = np.int64 if k in ("step", "phase", "n_contacts", "n_impactor_contacts",
+                                      "n_bonds") else np.float64
+            out[k] = np.asarray(v, dtype)
+        return out
+
+
+def snapshot(sim, ref_pos, label):
+    """Every ball (column and pebbles) now: positions, radii, displacement since the start
+    of the impact stage, ids, body, fixed flags, velocities and the bonded pairs."""
+    m = sim.model
+    b = m.pair_bonded > 0
+    return {"label": label, "time_s": float(m.time_s), "step": int(m.step),
+            "pos_m": m.pos_m.copy(), "radius_m": m.radius_m.copy(),
+            "displacement_m": m.pos_m - ref_pos, "ball_id": m.ball_id.copy(),
+            "body": m.body.copy(), "fixed": m.fixed.copy(), "vel_m_s": m.vel_m_s.copy(),
+            "mass_kg": m.mass_kg.copy(),
+            "bond_i": m.pair_i[b].copy(), "bond_j": m.pair_j[b].copy()}
+
+
+def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=None,
+               clearance_m=CLEARANCE_M):
+    """Run the impact stage on ``sim`` (column + impactor, gravity 0, no local damping).
+
+    Returns an ImpactRun. The column balls must be the first balls of the model (the
+    impactor's pebbles are appended after them). clearance_m: where the free-flight skip
+    leaves the impactor above the column top.
+    """
+    t_wall = time.perf_counter()
+    m = sim.model
+    nc = int(np.sum(m.body < 0))
+    if np.any(m.body[:nc] >= 0):
+        raise ValueError("run_impact: the column balls must precede the impactor's pebbles")
+    floor_z = _floor_z(m)
+    length0 = measure.column_top(m.pos_m[:nc], m.radius_m[:nc]) - floor_z
+    max_time = float(impact_si["max_time_s"])
+    rest_v = float(impact_si["rest_velocity_m_s"])
+    ref_pos = m.pos_m.copy()
+    rec = _Recorder(sim, imp, nc, length0, floor_z, sample_steps)
+    snaps = {"initial": snapshot(sim, ref_pos, "initial")}
+    events = {"start_s": float(m.time_s), "start_step": int(m.step)}
+    step0 = m.step
+
+    skipped = 0.0
+    if impact_si["free_flight_skip"]:
+        top = measure.column_top(m.pos_m[:nc], m.radius_m[:nc])
+        dz = (top + clearance_m) - imp.bottom_z(m)
+        if dz < 0:
+            skipped = -dz / v0_m_s
+            imp.translate_z(m, dz)
+            m.time_s += skipped
+            sim.rebuild()
+            log.info("free flight skipped: %.3f mm in %.6g s (impactor %.3g mm above the top)",
+                     -dz * 1e3, skipped, clearance_m * 1e3)
+    rec.record(force=True)
+    sim.cycle(1)                          # energies now hold the start state
+    e_start = sim.energy.copy()
+    rec.record(force=True)
+    # The skip assumes a column at rest: with velocities zeroed at hand-over but forces
+    # not in balance the column keeps moving during a flight that the skip leaves out.
+    aratio, fmax, _ = sim.unbalanced()
+    events.update(column_aratio_start=float(aratio), column_max_unbalanced_N_start=float(fmax))
+    grain_weight = float(np.mean(m.mass_kg[:nc])) * 9.81
+    if aratio > REST_ARATIO and fmax > REST_FORCE_FRACTION * grain_weight:
+        log.warning("the column is not at rest at the start of the impact stage: mean "
+                    "unbalanced-force ratio %.3g (> %g), largest unbalanced force %.3g N%s",
+                    aratio, REST_ARATIO, fmax,
+                    "; the free-flight skip leaves out its motion during the flight"
+                    if skipped > 0 else "")
+
+    # (1) approach: bulk flight while the gap exceeds a margin (the column top is re-read at
+    # every check: a column that is not quite at rest may rise to meet the impactor), then
+    # cycle by cycle to catch the first contact
+    rec.phase = 0
+    travel = v0_m_s * sim.dt_s
+    margin = max(2.0 * travel * sample_steps, sim.skin_m)
+
+    def gap():
+        return imp.bottom_z(m) - measure.column_top(m.pos_m[:nc], m.radius_m[:nc])
+
+    def stop_bulk(s):
+        rec.record()
+        return rec.in_contact() or gap() < margin
+
+    def stop_contact(s):
+        rec.record()
+        return rec.in_contact()
+
+    while not rec.in_contact() and gap() >= margin:
+        n_bulk = max(int((gap() - margin) / (v0_m_s * sim.dt_s)), 1)
+        sim.run(n_bulk + sample_steps, stop=stop_bulk, check_every=sample_steps,
+                progress=progress, label="impact approach")
+    if not rec.in_contact():
+        n_fine = int(10 * (margin + max(gap(), 0.0)) / travel) + 1000
+        if not sim.run(n_fine, stop=stop_contact, check_every=1, progress=progress,
+                       label="impact approach"):
+            raise RuntimeError(f"the impactor did not reach the column within {n_fine} cycles")
+    rec.record(force=True)
+    t_contact = float(m.time_s)
+    events.update(first_contact_s=t_contact, first_contact_step=int(m.step))
+    snaps["first_contact"] = snapshot(sim, ref_pos, "first_contact")
+    log.info("first contact at t = %.6g s (step %d)", t_contact, m.step)
+
+    def run_until(cond, label):
+        """Cycle until cond() or max_time after first contact; True if cond() was met."""
+        met = [False]
+
+        def stop(s):
+            rec.record()
+            if cond():
+                met[0] = True
+                return True
+            return s.model.time_s - t_contact >= max_time
+
+        while not met[0] and m.time_s - t_contact < max_time:
+            left = max(int((max_time - (m.time_s - t_contact)) / sim.dt_s), 1)
+            sim.run(left + sample_steps, stop=stop, check_every=sample_steps,
+                    progress=progress, label=label)
+        return met[0]
+
+    # (2) loading until the impactor's downward velocity reaches zero
+    rec.phase = 1
+    if run_until(lambda: imp.velocity(m)[2] >= 0.0, "impact loading"):
+        rec.record(force=True)
+        events.update(zero_velocity_s=float(m.time_s), zero_velocity_step=int(m.step))
+        snaps["zero_velocity"] = snapshot(sim, ref_pos, "zero_velocity")
+        log.info("zero velocity at t = %.6g s (%.6g s after first contact), impactor bottom "
+                 "%.3f mm above the floor", m.time_s, m.time_s - t_contact,
+                 (imp.bottom_z(m) - floor_z) * 1e3)
+        # (3) on until separated and the column at rest
+        rec.phase = 2
+        at_rest = run_until(lambda: not rec.in_contact() and rec.column_at_rest(rest_v),
+                            "impact rebound")
+        stop_reason = "rest" if at_rest else "max_time"
+    else:
+        stop_reason = "max_time"
+        log.warning("the impactor did not come to zero velocity within max_time_s = %g s",
+                    max_time)
+    rec.record(force=True)
+    events.update(end_s=float(m.time_s), end_step=int(m.step))
+    snaps["final"] = snapshot(sim, ref_pos, "final")
+    log.info("impact stage ended (%s) at t = %.6g s, %d steps", stop_reason, m.time_s,
+             m.step - step0)
+    return ImpactRun(series=rec.arrays(), snapshots=snaps, events=events,
+                     energy_start=e_start, energy_end=sim.energy.copy(), n_column=nc,
+                     length0_m=float(length0), floor_z=floor_z, free_flight_skipped_s=skipped,
+                     stop_reason=stop_reason, steps=int(m.step - step0), dt_s=float(sim.dt_s),
+                     wall_s=time.perf_counter() - t_wall, n_rebuilds=sim.n_rebuilds,
+                     lost_bonds=sim.lost_bonds)
+
+
+# --------------------------------------------------------------------------- metrics
+def _column_state(snap, nc):
+    """Column-only arrays of a snapshot (pebbles dropped; bonds among column balls)."""
+    bi, bj = snap["bond_i"], snap["bond_j"]
+    keep = (bi < nc) & (bj < nc)
+    return (snap["pos_m"][:nc], snap["radius_m"][:nc], snap["mass_kg"][:nc],
+            (bi[keep], bj[keep]))
+
+
+def _mm(x):
+    return None if x is None else float(x) * 1e3
+
+
+def _profile_mm(profile):
+    z, d = profile
+    return {"z_mm": [_mm(v) for v in z], "d_mm": [_mm(v) for v in d]}
+
+
+def impact_metrics(run, imp, v0_m_s, slab_m=None):
+    """The metrics of STUDY §4 from an ImpactRun (definitions: measure.DEFINITIONS)."""
+    nc = run.n_column
+    s = run.series
+    snaps = run.snapshots
+    pos0, r0, mass0, bonds0 = _column_state(snaps["initial"], nc)
+    if slab_m is None:
+        slab_m = measure.SLAB_DIAMETERS * measure.mean_diameter(r0)
+    gap = measure.CONTACT_GAP_DIAMETERS * measure.mean_diameter(r0)
+    L0 = run.length0_m
+    initial = measure.measure_state(pos0, r0, mass0, bonds0, slab_m=slab_m, floor_z=run.floor_z,
+                                    contact_gap_m=gap)
+    d0 = initial["end"]["d_m"]
+    out = {"v0_m_s": float(v0_m_s), "impactor_shape": imp.shape, "n_pebbles": imp.n_pebbles,
+           "n_balls": int(nc), "column_length_mm": _mm(L0), "slab_mm": _mm(slab_m),
+           "contact_gap_mm": _mm(gap), "d0_mm": _mm(d0),
+           "main_cluster_fraction_initial": initial["main_fraction"],
+           "stop_reason": run.stop_reason}
+    notes = {"d0_mm": initial["end"]["note"]}
+
+    # zero-velocity instant
+    zv = snaps.get("zero_velocity")
+    if zv is not None:
+        i_zv = int(np.flatnonzero(s["step"] == zv["step"])[0])
+        face = float(s["impactor_bottom_z_m"][i_zv])
+        L = face - run.floor_z
+        pos, r, mass, bonds = _column_state(zv, nc)
+        st = measure.measure_state(pos, r, mass, bonds, slab_m=slab_m, floor_z=run.floor_z,
+                                   impactor_face_z=face, impactor_radius_m=imp.radius_m,
+                                   contact_gap_m=gap)
+        out["eps1"] = measure.axial_strain(L0, L)
+        out["axial_deformation_mm"] = _mm(L0 - L)
+        out["length_zero_velocity_mm"] = _mm(L)
+        out["d_mm"] = _mm(st["end"]["d_m"])
+        out["d_method"] = st["end"]["method"]
+        notes["d_mm"] = st["end"]["note"]
+        out["d0_over_d"] = measure.ratio(d0, st["end"]["d_m"])
+        notes["d0_over_d"] = st["end"]["note"] or notes["d0_mm"]
+        out["mushroom_profile"] = _profile_mm(st["profile"])
+        notes["mushroom_profile"] = st["profile_note"]
+        out["n_splashed_zero_velocity"] = st["n_splashed"]
+        out["main_cluster_fraction_zero_velocity"] = st["main_fraction"]
+        out["time_to_zero_velocity_s"] = float(run.events["zero_velocity_s"]
+                                               - run.events["first_contact_s"])
+        i_fc = int(np.flatnonzero(s["step"] == run.events["first_contact_step"])[0])
+        pen, spd = measure.speed_vs_penetration(L0, s["impactor_bottom_z_m"] - run.floor_z,
+                                                s["impactor_vz_m_s"], i_fc, i_zv + 1)
+        out["speed_vs_penetration"] = {"penetration_mm": [_mm(p) for p in pen],
+                                       "speed_m_s": spd}
+    else:
+        why = "the impactor did not reach zero velocity within impact.max_time_s"
+        for k in ("eps1", "axial_deformation_mm", "length_zero_velocity_mm", "d_mm",
+                  "d0_over_d", "time_to_zero_velocity_s", "n_splashed_zero_velocity",
+                  "main_cluster_fraction_zero_velocity"):
+            out[k] = None
+            notes[k] = why
+        out["d_method"] = None
+        out["mushroom_profile"] = {"z_mm": [], "d_mm": []}
+        out["speed_vs_penetration"] = {"penetration_mm": [], "speed_m_s": []}
+    notes.setdefault("eps1", None)
+    notes.setdefault("time_to_zero_velocity_s", None)
+
+    # final (residual) state
+    pos, r, mass, bonds = _column_state(snaps["final"], nc)
+    fin = measure.measure_state(pos, r, mass, bonds, slab_m=slab_m, floor_z=run.floor_z,
+                                contact_gap_m=gap)
+    still = run.stop_reason != "rest"
+    res_note = None
+    if still:
+        res_note = ("the run ended at max_time_s before the impactor separated and the column "
+                    "came to rest; residual values are those of that instant")
+    L_res = fin["length_m"]
+    out["eps1_residual"] = measure.axial_strain(L0, L_res)
+    out["axial_deformation_residual_mm"] = None if L_res is None else _mm(L0 - L_res)
+    notes["eps1_residual"] = fin["length_note"] or res_note
+    notes["axial_deformation_residual_mm"] = notes["eps1_residual"]
+    out["d_residual_mm"] = _mm(fin["end"]["d_m"])
+    out["d0_over_d_residual"] = measure.ratio(d0, fin["end"]["d_m"])
+    notes["d0_over_d_residual"] = fin["end"]["note"] or notes["d0_mm"] or res_note
+    out["mushroom_profile_residual"] = _profile_mm(fin["profile"])
+    out["n_splashed"] = fin["n_splashed"]
+    out["splashed_mass_fraction"] = fin["splashed_mass_fraction"]
+    notes["n_splashed"] = fin["splash_note"]
+    out["main_cluster_fraction"] = fin["main_fraction"]
+
+    # force, duration, energy
+    fz = s["impactor_force_z_N"]
+    out["peak_force_N"] = float(fz.max()) if fz.size else None
+    out["peak_force_mean_N"] = float(s["impactor_force_mean_z_N"].max()) if fz.size else None
+    ev = measure.contact_events(s["time_s"], np.any(
+        np.stack([s["impactor_force_x_N"], s["impactor_force_y_N"], fz]) != 0.0, axis=0))
+    out["impact_duration_s"] = ev["duration_s"]
+    notes["impact_duration_s"] = ev["note"]
+    out["n_contact_periods"] = ev["n_contact_periods"]
+    out["impactor_final_vz_m_s"] = float(s["impactor_vz_m_s"][-1])
+    out["coefficient_of_restitution"] = float(s["impactor_vz_m_s"][-1] / v0_m_s)
+    out["energy_balance_error"] = measure.energy_balance_error(run.energy_end, run.energy_start)
+    out["energy"] = en.as_dict(run.energy_end)
+    out["energy_start"] = en.as_dict(run.energy_start)
+    out["n_bonds_start"] = int(s["n_bonds"][0])
+    out["n_bonds_end"] = int(s["n_bonds"][-1])
+    out["steps"] = run.steps
+    out["dt_s"] = run.dt_s
+    out["wall_s"] = run.wall_s
+    out["free_flight_skipped_s"] = run.free_flight_skipped_s
+    out["time_first_contact_s"] = run.events["first_contact_s"]
+    out["column_aratio_start"] = run.events.get("column_aratio_start")
+    out["column_max_unbalanced_N_start"] = run.events.get("column_max_unbalanced_N_start")
+    out["time_end_s"] = run.events["end_s"]
+    for k, v in notes.items():
+        out[f"{k}_note"] = v
+    out["definitions"] = dict(measure.DEFINITIONS)
+    return out
+
+
+# --------------------------------------------------------------------------- files
+def _unit(name):
+    for suffix, unit in (("_m_s", "m/s"), ("_kg_m2", "kg m^2"), ("_kg", "kg"), ("_N", "N"),
+                         ("_J", "J"), ("_rad", "rad"), ("_s", "s"), ("_m", "m")):
+        if name.endswith(suffix):
+            return unit
+    return "1"
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def write_run(path, run, attrs):
+    """run.h5: /timeseries, /snapshots/<label>, provenance attributes; atomic."""
+    path = os.fspath(path)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = RUN_FORMAT
+            f.attrs["format_version"] = 1
+            f.attrs["units"] = "SI: m, kg, s, N, J, rad; per-dataset 'unit' attribute"
+            for k, v in attrs.items():
+                f.attrs[k] = v if isinstance(v, (str, int, float, np.number)) else \
+                    json.dumps(v, default=_json_default)
+            f.attrs["events"] = json.dumps(run.events)
+            f.attrs["stop_reason"] = run.stop_reason
+            f.attrs["free_flight_skipped_s"] = run.free_flight_skipped_s
+            f.attrs["n_column_balls"] = run.n_column
+            f.attrs["energy_start_J"] = json.dumps(en.as_dict(run.energy_start))
+            f.attrs["energy_end_J"] = json.dumps(en.as_dict(run.energy_end))
+            g = f.create_group("timeseries")
+            for k, v in run.series.items():
+                g.create_dataset(k, data=v).attrs["unit"] = SERIES_UNITS.get(k, _unit(k))
+            sg = f.create_group("snapshots")
+            for label, snap in run.snapshots.items():
+                h = sg.create_group(label)
+                h.attrs["time_s"] = snap["time_s"]
+                h.attrs["step"] = snap["step"]
+                for k, v in snap.items():
+                    if isinstance(v, np.ndarray):
+                        h.create_dataset(k, data=v).attrs["unit"] = _unit(k)
+            f.attrs["complete"] = 1
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def write_metrics(path, metrics):
+    with atomic_write(path) as fh:
+        json.dump(metrics, fh, indent=1, default=_json_default, allow_nan=False)
+        fh.write("\n")
+
+
+def _clean(x):
+    """NaN/inf -> None so the JSON stays strict."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, (float, np.floating)) and not math.isfinite(float(x)):
+        return None
+    return x
+
+
+def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_path, xdmf_path,
+               sample_steps=SAMPLE_STEPS, code_version=None, clearance_m=CLEARANCE_M,
+               axis_xy=(0.0, 0.0)):
+    """One velocity of the study: column file in, run.h5 + run.xdmf + metrics.json out.
+
+    material, impact, dem: those config sections as in config.yaml (mm keys; converted
+    here). clearance_m, axis_xy: where the free-flight skip leaves the impactor and where
+    its axis is (sensitivity checks only; the study uses the defaults). Returns the metrics.
+    """
+    t0 = time.perf_counter()
+    if code_version is None:
+        try:
+            from . import code_version as _cv
+            code_version = _cv()
+        except ImportError:
+            code_version = "unknown"
+    sections = {"material": material, "impact": impact, "dem": dem}
+    cfg_si = si(sections)
+    mat, imp_cfg, dem_si = cfg_si["material"], cfg_si["impact"], cfg_si["dem"]
+    col_sim, meta, _ = load_state(column_path)
+    model = col_sim.model
+    col_cfg = meta.get("config") if isinstance(meta.get("config"), dict) else {}
+    if col_cfg.get("material") not in (None, material):
+        log.warning("the column was packed with other material parameters than this run's: "
+                    "%s vs %s", col_cfg.get("material"), material)
+    nc = model.n_balls
+    top = measure.column_top(model.pos_m, model.radius_m)
+    if "column_top_m" in meta and abs(meta["column_top_m"] - top) > 1e-6:
+        log.warning("column top %.6f m differs from the file's column_top_m %.6f m", top,
+                    meta["column_top_m"])
+    imp = add_impactor(model, imp_cfg, top, v0_m_s, fric=mat["fric"], axis_xy=axis_xy)
+    sim = Simulation(model, ContactParams.from_config(mat), gravity_m_s2=(0.0, 0.0, 0.0),
+                     local_damping=0.0, timestep_safety=dem_si["timestep_safety"],
+                     skin_m=dem_si["verlet_skin_m"],
+                     max_overlap_fraction=dem_si["max_overlap_fraction"])
+    if imp.shape == "clump":
+        sim.place_pebbles()
+    n_bonds = int(model.pair_bonded.sum())
+    log.info("impact v0 = %g m/s: %d column balls (%d bonds), impactor %s (%d pebbles), "
+             "dt %.3g s", v0_m_s, nc, n_bonds, imp.shape, imp.n_pebbles, sim.dt_s)
+    run = run_impact(sim, imp, v0_m_s, imp_cfg, sample_steps=sample_steps,
+                     progress=dem_si["progress_interval_s"], clearance_m=clearance_m)
+    metrics = impact_metrics(run, imp, v0_m_s)
+    metrics["d0_packing_mm"] = _mm(meta.get("d0_m"))
+    effective = dict(col_cfg)
+    effective.update(sections)
+    attrs = {"stage": "impact", "v0_m_s": float(v0_m_s), "config": effective,
+             "run_config": sections, "column_config": col_cfg, "seed": meta.get("seed", -1),
+             "code_version": code_version, "column_file": os.fspath(column_path),
+             "column_code_version": meta.get("code_version", ""),
+             "impactor": imp.describe(), "sample_steps": int(sample_steps),
+             "skip_clearance_m": float(clearance_m), "impactor_axis_xy_m": list(axis_xy)}
+    write_run(run_path, run, attrs)
+    groups = [(label, snap["time_s"], int(snap["radius_m"].shape[0]), f"/snapshots/{label}")
+              for label, snap in run.snapshots.items()]
+    write_xdmf(os.fspath(run_path), os.fspath(xdmf_path), groups)
+    metrics["wall_s"] = time.perf_counter() - t0
+    metrics["code_version"] = code_version
+    metrics["seed"] = meta.get("seed")
+    metrics = _clean(metrics)
+    write_metrics(metrics_path, metrics)
+    log.info("metrics: %s", json.dumps({k: v for k, v in metrics.items()
+                                        if not isinstance(v, (dict, list))}))
+    return metrics

@@ -1,0 +1,229 @@
+"""The impact stage (soilimpact.impact): impactor builders and a short impact on a tiny
+synthetic column (tests/synthetic_column.py), end to end through the output files."""
+import json
+import math
+import xml.etree.ElementTree as ET
+
+import h5py
+import numpy as np
+import pytest
+
+from soilimpact import impact as imp_mod
+from soilimpact.config import si
+from soilimpact.dem import ContactParams, Simulation
+from soilimpact.dem.io import load_state
+
+from synthetic_column import DEM, MATERIAL, lattice_column
+
+TINY_IMPACT = {  # a small tamper for the tiny column (radius 5 mm, 8 layers of 1 mm balls)
+    "impactor_shape": "clump", "impactor_radius_mm": 8.0, "impactor_thickness_mm": 4.0,
+    "impactor_mass_kg": 0.003, "impactor_n_pebbles": 100, "drop_gap_mm": 50.0,
+    "free_flight_skip": True, "max_time_s": 0.004, "rest_velocity_m_s": 0.005,
+}
+
+METRIC_KEYS = [
+    "v0_m_s", "eps1", "eps1_residual", "axial_deformation_mm", "axial_deformation_residual_mm",
+    "d0_over_d", "d0_over_d_residual", "d0_mm", "d_mm", "mushroom_profile", "n_splashed",
+    "splashed_mass_fraction", "peak_force_N", "impact_duration_s", "time_to_zero_velocity_s",
+    "energy_balance_error", "energy", "n_pebbles", "steps", "dt_s", "wall_s",
+    "free_flight_skipped_s", "definitions",
+]
+
+
+@pytest.fixture(scope="module")
+def column_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("column") / "column.h5"
+    lattice_column(path)
+    return path
+
+
+# ---------------------------------------------------------------- the pebble lattice
+@pytest.mark.parametrize("radius, thickness, target", [(0.04, 0.02, 4319), (0.02, 0.02, 600)])
+def test_pebble_lattice_fills_the_cylinder(radius, thickness, target):
+    centres, rp, info = imp_mod.pebble_lattice(radius, thickness, target)
+    n = centres.shape[0]
+    assert n == info["n_pebbles"]
+    assert abs(n - target) <= 0.01 * target          # 4326 for 4319, 605 for 600
+    assert (centres[:, 2] - rp).min() == pytest.approx(0.0, abs=1e-12)       # bottom face
+    assert (centres[:, 2] + rp).max() == pytest.approx(thickness, rel=1e-9)  # top face
+    rho = np.hypot(centres[:, 0], centres[:, 1])
+    assert (rho + rp).max() <= radius * (1 + 1e-9)
+    assert (rho + rp).max() >= radius - info["spacing_m"]    # fills out to the rim
+    assert np.allclose(centres[:, :2].mean(axis=0), 0.0, atol=1e-12)   # symmetric
+    assert 2 * rp > info["spacing_m"] and 2 * rp > info["layer_spacing_m"]  # overlapping
+
+
+def test_pebble_lattice_count_is_nearest_in_its_family():
+    """No layer count / spacing of the searched lattices gets nearer the target."""
+    target = 4319
+    _, _, info = imp_mod.pebble_lattice(0.04, 0.02, target)
+    best = abs(info["n_pebbles"] - target)
+    for other in (target - best - 1, target + best + 1):
+        _, _, alt = imp_mod.pebble_lattice(0.04, 0.02, other)
+        assert abs(alt["n_pebbles"] - target) >= best
+
+
+# ---------------------------------------------------------------- impactor in a model
+def _column(path):
+    sim, meta, _ = load_state(str(path))
+    return sim.model, meta
+
+
+def test_clump_impactor_mass_centre_face_and_bonds_kept(column_file):
+    model, meta = _column(column_file)
+    n_bonds = int(model.pair_bonded.sum())
+    top = meta["column_top_m"]
+    impact = si(dict(TINY_IMPACT, impactor_n_pebbles=300))
+    imp = imp_mod.add_impactor(model, impact, top, 2.0, fric=0.02)
+    sim = Simulation(model, ContactParams.from_config(si(MATERIAL)))
+    sim.place_pebbles()
+    m = sim.model
+    assert imp.shape == "clump" and imp.n_pebbles == imp.info["n_pebbles"]
+    assert abs(imp.n_pebbles - 300) <= 10
+    assert m.bmass_kg[imp.body] == pytest.approx(0.003)
+    assert np.all(m.mass_kg[imp.pebbles] == pytest.approx(0.003))
+    nominal = 0.003 / (math.pi * 0.008 ** 2 * 0.004)          # a full cylinder's density
+    # the union of pebbles is a little smaller than the cylinder (rim, face hollows)
+    assert nominal < imp.info["density_kg_m3"] < nominal / 0.7
+    assert m.bpos_m[imp.body, :2] == pytest.approx([0.0, 0.0], abs=1e-6)
+    assert m.bpos_m[imp.body, 2] == pytest.approx(top + 0.050 + 0.002, abs=2e-5)
+    assert imp.bottom_z(m) == pytest.approx(top + 0.050, abs=1e-12)
+    assert imp.velocity(m) == pytest.approx([0.0, 0.0, -2.0])
+    assert np.allclose(m.vel_m_s[imp.pebbles], [0.0, 0.0, -2.0])
+    # the column's bonds survive adding the clump (the engine drops contact lists)
+    assert int(m.pair_bonded.sum()) == n_bonds
+    # principal moments near a solid cylinder's, M(3R^2 + T^2)/12 twice and M R^2 / 2 once
+    # (a little less: this small clump's jagged rim lies within R), body axis 3 along z
+    I = m.binertia_kg_m2[imp.body]
+    M, Rr, T = 0.003, 0.008, 0.004
+    assert I[0] == I[1] and I[2] > I[0]
+    assert I[2] == pytest.approx(M * Rr ** 2 / 2, rel=0.25)
+    assert I[0] == pytest.approx(M * (3 * Rr ** 2 + T ** 2) / 12, rel=0.25)
+    assert m.bquat[imp.body] == pytest.approx([1, 0, 0, 0])
+
+
+def test_flat_impactor_is_a_free_disc(column_file):
+    model, meta = _column(column_file)
+    impact = si(dict(TINY_IMPACT, impactor_shape="flat"))
+    imp = imp_mod.add_impactor(model, impact, meta["column_top_m"], 3.0, fric=0.02)
+    w = imp.wall
+    assert imp.shape == "flat" and imp.n_pebbles == 0
+    assert model.wmass_kg[w] == pytest.approx(0.003)
+    assert model.wradius_m[w] == pytest.approx(0.008)
+    assert model.wdir[w] == pytest.approx([0, 0, -1])
+    assert imp.bottom_z(model) == pytest.approx(meta["column_top_m"] + 0.050)
+    assert imp.velocity(model) == pytest.approx([0, 0, -3.0])
+
+
+# ---------------------------------------------------------------- a short impact
+@pytest.fixture(scope="module")
+def short_impact(column_file, tmp_path_factory):
+    out = tmp_path_factory.mktemp("impact")
+    paths = {k: out / f for k, f in (("metrics", "metrics.json"), ("run", "run.h5"),
+                                      ("xdmf", "run.xdmf"))}
+    metrics = imp_mod.impact_job(column_file, 1.0, MATERIAL, TINY_IMPACT, DEM,
+                                 paths["metrics"], paths["run"], paths["xdmf"], sample_steps=5)
+    return metrics, paths
+
+
+def test_metrics_file_has_the_contract_keys(short_impact):
+    metrics, paths = short_impact
+    on_disk = json.loads(paths["metrics"].read_text())
+    for k in METRIC_KEYS:
+        assert k in on_disk, k
+        assert k in on_disk["definitions"] or k == "definitions", k
+    assert on_disk["v0_m_s"] == 1.0
+    assert on_disk["free_flight_skipped_s"] == pytest.approx(0.049)
+    assert set(on_disk["mushroom_profile"]) == {"z_mm", "d_mm"}
+    assert on_disk["n_pebbles"] == metrics["n_pebbles"] > 0
+    assert set(on_disk["energy"]) >= {"kinetic_J", "strain_J", "dashpot_J"}
+
+
+def test_impactor_stops_then_rebounds_sensibly(short_impact):
+    metrics, paths = short_impact
+    assert metrics["eps1"] is not None and 0.0 < metrics["eps1"] < 0.2
+    assert metrics["time_to_zero_velocity_s"] > 0
+    assert metrics["axial_deformation_mm"] == pytest.approx(
+        metrics["eps1"] * metrics["column_length_mm"])
+    assert metrics["peak_force_N"] > 0
+    assert metrics["d0_mm"] == pytest.approx(10.0, rel=1e-6)
+    assert metrics["d_mm"] >= metrics["d0_mm"] * 0.99
+    assert metrics["energy_balance_error"] < 5e-3
+    with h5py.File(paths["run"], "r") as f:
+        ts = {k: f["timeseries"][k][()] for k in f["timeseries"]}
+    vz = ts["impactor_vz_m_s"]
+    assert vz[0] == pytest.approx(-1.0)
+    assert vz[-1] >= 0.0 and vz[-1] <= 1.0          # stopped or rebounded, never faster
+    # the bottom reached the top 1 mm after the skip, then descended monotonically
+    zv = np.flatnonzero(ts["phase"] == 1)[-1]
+    assert np.all(np.diff(ts["impactor_bottom_z_m"][: zv]) <= 1e-12)
+
+
+def test_momentum_change_equals_contact_impulse(short_impact):
+    _, paths = short_impact
+    with h5py.File(paths["run"], "r") as f:
+        ts = {k: f["timeseries"][k][()] for k in f["timeseries"]}
+        mass = json.loads(f.attrs["impactor"])["mass_kg"]
+    dp = mass * (ts["impactor_vz_m_s"][-1] - ts["impactor_vz_m_s"][0])
+    from soilimpact.measure import impulse
+    J = impulse(ts["time_s"], ts["impactor_force_z_N"])
+    assert dp > 0
+    assert J == pytest.approx(dp, rel=0.03)
+    # the interval-mean force is M dv/dt by construction: its impulse is exact
+    t, fm = ts["time_s"], ts["impactor_force_mean_z_N"]
+    assert np.sum(fm[1:] * np.diff(t)) == pytest.approx(dp, rel=1e-9)
+
+
+def test_run_file_and_xdmf(short_impact):
+    metrics, paths = short_impact
+    with h5py.File(paths["run"], "r") as f:
+        assert f.attrs["format"] == "soilimpact-impact-run" and f.attrs["complete"] == 1
+        cfg = json.loads(f.attrs["config"])
+        assert cfg["impact"]["impactor_mass_kg"] == 0.003 and "column" in cfg
+        assert "code_version" in f.attrs and "seed" in f.attrs
+        assert set(f["snapshots"]) == {"initial", "first_contact", "zero_velocity", "final"}
+        for g in f["snapshots"].values():
+            assert g["pos_m"].attrs["unit"] == "m"
+            assert g["displacement_m"].shape == g["pos_m"].shape
+        assert f["timeseries"]["time_s"].attrs["unit"] == "s"
+        assert f["timeseries"]["impactor_force_z_N"].attrs["unit"] == "N"
+        n_all = f["snapshots"]["final"]["pos_m"].shape[0]
+        assert n_all == metrics["n_balls"] + metrics["n_pebbles"]
+    root = ET.parse(paths["xdmf"]).getroot()
+    grids = root.findall(".//Grid[@GridType='Uniform']")
+    assert [g.get("Name") for g in grids] == ["initial", "first_contact", "zero_velocity",
+                                              "final"]
+    for item in root.iter("DataItem"):
+        fname, dset = item.text.strip().split(":")
+        assert fname == "run.h5"
+        with h5py.File(paths["run"], "r") as f:
+            assert dset in f
+
+
+def test_flat_impactor_short_impact(column_file, tmp_path):
+    metrics = imp_mod.impact_job(column_file, 2.0, MATERIAL,
+                                 dict(TINY_IMPACT, impactor_shape="flat"), DEM,
+                                 tmp_path / "m.json", tmp_path / "r.h5", tmp_path / "r.xdmf",
+                                 sample_steps=20)
+    assert metrics["n_pebbles"] == 0 and metrics["impactor_shape"] == "flat"
+    assert 0.0 < metrics["eps1"] < 0.2
+    assert metrics["energy_balance_error"] < 5e-3
+
+
+def test_free_flight_skip_changes_nothing(column_file, tmp_path):
+    """The column is at rest and there is no gravity: flying the last 4 mm or jumping them
+    gives the same impact (the tiny lattice column is exactly at rest)."""
+    base = dict(TINY_IMPACT, drop_gap_mm=5.0, max_time_s=0.0015)
+    res = {}
+    for skip in (True, False):
+        res[skip] = imp_mod.impact_job(column_file, 2.0, MATERIAL,
+                                       dict(base, free_flight_skip=skip), DEM,
+                                       tmp_path / f"m{skip}.json", tmp_path / f"r{skip}.h5",
+                                       tmp_path / f"r{skip}.xdmf", sample_steps=20)
+    a, b = res[True], res[False]
+    assert a["free_flight_skipped_s"] == pytest.approx(0.004 / 2.0)
+    assert b["free_flight_skipped_s"] == 0.0
+    assert b["steps"] > a["steps"]
+    assert a["time_first_contact_s"] == pytest.approx(b["time_first_contact_s"], abs=2e-6)
+    for k in ("eps1", "d0_over_d", "peak_force_N", "time_to_zero_velocity_s"):
+        assert a[k] == pytest.approx(b[k], rel=0.02), k

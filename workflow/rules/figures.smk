@@ -1,0 +1,162 @@
+# Figures 4-6, the theory-DEM comparison, the claims table and the provenance of the report
+# (paper §4; STUDY §4-§6). Include from the Snakefile after theory.smk and impact.smk:
+#     include: "workflow/rules/figures.smk"
+# and add FIGURES_TARGETS to `rule all`. Needs out()/VELS (common.smk) and PAPER_PARAMS,
+# SI_PARAMS, THEORY (theory.smk). Outputs marked report(...) make up
+# `snakemake --report results/report.html`, with captions in workflow/report/.
+
+from soilimpact.config import nominal_radii_mm
+
+FIG_METRICS = expand(out("impact/v{v}/metrics.json"), v=VELS)
+FIG_RUNS = expand(out("impact/v{v}/run.h5"), v=VELS)
+FIG_THEORY = out("theory/table1.csv")
+# nominal mean ball diameter (mm): the mushroom rule's D when metrics carry no slab_mm
+NOMINAL_DIAMETER_MM = sum(nominal_radii_mm(config["column"]))
+
+FIGURES_TARGETS = [
+    out("figures/fig4_shapes.png"), out("figures/fig4_shapes.pdf"),
+    out("figures/fig5_axial.png"), out("figures/fig5_axial.pdf"),
+    out("figures/fig6_lateral.png"), out("figures/fig6_lateral.pdf"),
+    out("tables/comparison.csv"), out("tables/comparison.md"), out("tables/comparison.html"),
+    out("tables/claims.csv"), out("tables/claims.md"), out("tables/claims.html"),
+    out("provenance.txt"),
+]
+
+
+rule fig4:
+    input:
+        metrics=FIG_METRICS,
+        runs=FIG_RUNS,
+    output:
+        png=report(out("figures/fig4_shapes.png"), caption="../report/fig4.rst",
+                   category="Figures", subcategory="DEM against theory",
+                   labels={"figure": "Fig. 4", "content": "deformed columns (DEM)"}),
+        pdf=out("figures/fig4_shapes.pdf"),
+    log:
+        out("logs/fig4.log"),
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=10,
+    script:
+        "../scripts/fig4.py"
+
+
+rule fig5:
+    input:
+        metrics=FIG_METRICS,
+        theory=FIG_THEORY,
+    output:
+        png=report(out("figures/fig5_axial.png"), caption="../report/fig5.rst",
+                   category="Figures", subcategory="DEM against theory",
+                   labels={"figure": "Fig. 5", "content": "axial strain vs v0"}),
+        pdf=out("figures/fig5_axial.pdf"),
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        v_max_m_s=THEORY["curve_v_max_m_s"],
+        length_mm=config["column"]["length_mm"],
+    log:
+        out("logs/fig5.log"),
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/fig5.py"
+
+
+rule fig6:
+    input:
+        metrics=FIG_METRICS,
+        theory=FIG_THEORY,
+    output:
+        png=report(out("figures/fig6_lateral.png"), caption="../report/fig6.rst",
+                   category="Figures", subcategory="DEM against theory",
+                   labels={"figure": "Fig. 6", "content": "end diameter ratio vs v0"}),
+        pdf=out("figures/fig6_lateral.pdf"),
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        v_max_m_s=THEORY["curve_v_max_m_s"],
+    log:
+        out("logs/fig6.log"),
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/fig6.py"
+
+
+rule comparison:
+    input:
+        metrics=FIG_METRICS,
+        theory=FIG_THEORY,
+    output:
+        csv=report(out("tables/comparison.csv"), caption="../report/comparison_csv.rst",
+                   category="Tables", subcategory="DEM against theory",
+                   labels={"table": "comparison", "format": "CSV"}),
+        md=out("tables/comparison.md"),
+        html=report(out("tables/comparison.html"), caption="../report/comparison.rst",
+                    category="Tables", subcategory="DEM against theory",
+                    labels={"table": "comparison", "format": "HTML"}),
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        length_mm=config["column"]["length_mm"],
+    log:
+        out("logs/comparison.log"),
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/comparison.py"
+
+
+rule claims:
+    input:
+        metrics=FIG_METRICS,
+        theory=FIG_THEORY,
+    output:
+        csv=report(out("tables/claims.csv"), caption="../report/claims_csv.rst",
+                   category="Tables", subcategory="DEM against theory",
+                   labels={"table": "claims", "format": "CSV"}),
+        md=out("tables/claims.md"),
+        html=report(out("tables/claims.html"), caption="../report/claims.rst",
+                    category="Tables", subcategory="DEM against theory",
+                    labels={"table": "claims", "format": "HTML"}),
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        length_mm=config["column"]["length_mm"],
+        nominal_diameter_mm=NOMINAL_DIAMETER_MM,
+    log:
+        out("logs/claims.log"),
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/claims.py"
+
+
+rule provenance:
+    input:
+        # beside the Snakefile, whatever the working directory (-d)
+        pins=os.path.join(workflow.basedir, "environment.txt"),
+    output:
+        txt=report(out("provenance.txt"), caption="../report/provenance.rst",
+                   category="Provenance", labels={"content": "versions and configuration"}),
+    params:
+        # the whole validated config: any change rewrites the provenance
+        config=config,
+    log:
+        out("logs/provenance.log"),
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    script:
+        "../scripts/provenance.py"

@@ -1,0 +1,44 @@
+# Impact stage (paper §3.2, STUDY §3 step 4 and §4): one job per impact velocity.
+# Include from the top-level Snakefile with:  include: "workflow/rules/impact.smk"
+# Needs OUTDIR / out() / VELS from common.smk.
+
+# Only the config sections the impact depends on: a change there (a DEM or contact
+# parameter, the impactor) reruns every velocity (Snakemake's params trigger); the packing
+# sections act through the input file; adding a velocity adds one job, nothing else.
+IMPACT_PARAMS = {
+    "material": config["material"],
+    "impact": config["impact"],
+    "dem": config["dem"],
+}
+
+# Targets for later stages (figures, tables): all velocities of the config.
+IMPACT_METRICS = expand(out("impact/v{v}/metrics.json"), v=VELS)
+IMPACT_RUNS = expand(out("impact/v{v}/run.h5"), v=VELS)
+IMPACT_TARGETS = (IMPACT_METRICS + IMPACT_RUNS
+                  + expand(out("impact/v{v}/run.xdmf"), v=VELS))
+
+
+rule impact:
+    input:
+        column=out("packing/column.h5"),
+    output:
+        metrics=out("impact/v{v}/metrics.json"),
+        run=out("impact/v{v}/run.h5"),
+        xdmf=out("impact/v{v}/run.xdmf"),
+    wildcard_constraints:
+        v=r"\d+(\.\d+)?",
+    params:
+        v0_m_s=lambda wildcards: float(wildcards.v),
+        material=IMPACT_PARAMS["material"],
+        impact=IMPACT_PARAMS["impact"],
+        dem=IMPACT_PARAMS["dem"],
+    log:
+        out("logs/impact/v{v}.log"),
+    threads: 1
+    resources:
+        # measured (issue 5): ~0.2 GB and ~12 min per velocity for a 5451-ball column and
+        # the 4326-pebble impactor run to max_time_s on one (shared) core; ~1-2 min for ci
+        mem_mb=lambda wc: 1000 + config["column"]["n_balls"] // 5,
+        runtime=lambda wc: 10 + config["column"]["n_balls"] // 100,
+    script:
+        "../scripts/impact.py"

@@ -1,0 +1,16 @@
+# Rule claims: the paper's claims (STUDY §6) against the DEM metrics -> tables/claims.*
+import pandas as pd
+
+from soilimpact import claims
+from soilimpact.results import load_metrics
+from soilimpact.rulelog import rule_log
+from soilimpact.tables import check_table1, write_claims
+
+with rule_log(snakemake.log[0]) as log:
+    check_table1(pd.read_csv(snakemake.input.theory), snakemake.params.paper)
+    metrics = load_metrics(snakemake.input.metrics)
+    diameter = claims.mean_ball_diameter_mm(metrics, snakemake.params.nominal_diameter_mm)
+    table = claims.evaluate(metrics, snakemake.params.paper, snakemake.params.si,
+                            snakemake.params.length_mm, diameter)
+    write_claims(snakemake.output.csv, snakemake.output.md, snakemake.output.html, table)
+    log.info("claims:\n%s", table[["claim_id", "holds", "measured"]].to_string(index=False))

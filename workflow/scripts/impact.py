@@ -1,0 +1,12 @@
+# Rule impact: one impact velocity on the packed column -> run.h5, run.xdmf, metrics.json.
+import os
+
+os.environ.setdefault("SOILIMPACT_THREADS", str(snakemake.threads))  # engine's numba threads
+
+from soilimpact.impact import impact_job  # noqa: E402
+from soilimpact.rulelog import rule_log  # noqa: E402
+
+with rule_log(snakemake.log[0]):
+    impact_job(snakemake.input.column, snakemake.params.v0_m_s, snakemake.params.material,
+               snakemake.params.impact, snakemake.params.dem, snakemake.output.metrics,
+               snakemake.output.run, snakemake.output.xdmf)
