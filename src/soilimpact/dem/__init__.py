@@ -5,8 +5,12 @@ Layout (one idea per module): state (arrays), neighbours (cell + Verlet lists), 
 bodies), integrate (law of motion, time step), energy (bookkeeping), engine (the cycle and
 its orchestration), io (HDF5 state and checkpoints).
 """
-from .engine import BlowUpError, ContactParams, Simulation
-from .state import WALL_CYLINDER, WALL_DISC, WALL_PLANE, Model
+from ._numba_cache import key_numba_cache
+
+key_numba_cache()                       # before any kernel module is compiled or loaded
+
+from .engine import BlowUpError, ContactParams, Simulation  # noqa: E402
+from .state import WALL_CYLINDER, WALL_DISC, WALL_PLANE, Model  # noqa: E402
 
 __all__ = ["BlowUpError", "ContactParams", "Simulation", "Model", "WALL_PLANE",
            "WALL_CYLINDER", "WALL_DISC"]

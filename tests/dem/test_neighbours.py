@@ -1,0 +1,191 @@
+"""Neighbour search (neighbours.py): exact pair sets, history carried across rebuilds, and
+cost linear in N.
+
+Definition checked against brute force: the Verlet list holds every pair (i, j), i < j, with
+|x_j - x_i| < r_i + r_j + skin, except two pebbles of the same clump and two fixed balls,
+sorted by (i, j). Carrying history across a rebuild must leave the dynamics untouched, so a
+run that rebuilds its list every few steps (small skin) and one that never needs to (huge
+skin) must be bit-identical: the force loops visit the active contacts in the same (i, j)
+order either way, and the inactive pairs of the longer list contribute nothing.
+"""
+import time
+
+import numpy as np
+import pytest
+
+from soilimpact.dem import Model, Simulation
+from soilimpact.dem.clump import mass_properties_voxel
+from soilimpact.dem.neighbours import build_pairs, carry_history
+
+
+def brute_force_pairs(pos, radius, body, fixed, skin):
+    n = pos.shape[0]
+    i, j = np.triu_indices(n, 1)
+    d = pos[j] - pos[i]
+    d2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+    cut = radius[i] + radius[j] + skin
+    keep = d2 < cut * cut
+    keep &= ~((body[i] >= 0) & (body[i] == body[j]))
+    keep &= ~((fixed[i] == 1) & (fixed[j] == 1))
+    return i[keep], j[keep]                      # triu_indices: already sorted by (i, j)
+
+
+def random_model(rng, rho, n_balls, n_clumps, box, n_far=0):
+    m = Model()
+    r = rng.uniform(0.5e-3, 1.5e-3, n_balls)      # polydisperse: rmax sets the cell size
+    x = rng.uniform(0.0, box, (n_balls, 3))
+    if n_far:                                     # a few balls splashed far away
+        x[:n_far] = rng.uniform(-50 * box, 50 * box, (n_far, 3))
+    m.add_balls(x, r, density_kg_m3=rho, fixed=(rng.random(n_balls) < 0.3).astype(np.uint8))
+    for _ in range(n_clumps):
+        c = rng.uniform(0.0, box, 3)
+        peb = c + rng.normal(scale=0.6e-3, size=(4, 3))
+        prad = rng.uniform(0.5e-3, 1.0e-3, 4)
+        mass, centre, tensor, _ = mass_properties_voxel(peb, prad, 0.2e-3, density_kg_m3=rho)
+        m.add_clump(peb, prad, mass, centre, tensor)
+    return m
+
+
+@pytest.mark.parametrize("seed,n_balls,n_clumps,box,n_far", [
+    (1, 400, 6, 12e-3, 0),       # dense, with clumps and fixed balls
+    (2, 300, 3, 40e-3, 20),      # dilute, with far-flung balls (sparse cells)
+    (3, 60, 2, 3e-3, 0),         # everything in a few cells, heavy overlaps
+])
+def test_build_pairs_equals_brute_force(rho, seed, n_balls, n_clumps, box, n_far):
+    """Exactly the brute-force set (gap < skin, i < j, no same-clump, no fixed-fixed pair),
+    in (i, j) order."""
+    rng = np.random.default_rng(seed)
+    m = random_model(rng, rho, n_balls, n_clumps, box, n_far)
+    for skin in (0.0, 2e-4, 1e-3):
+        pi, pj = build_pairs(m.pos_m, m.radius_m, m.body, m.fixed, skin)
+        bi, bj = brute_force_pairs(m.pos_m, m.radius_m, m.body, m.fixed, skin)
+        assert bi.size > 0
+        assert np.array_equal(pi, bi) and np.array_equal(pj, bj)
+    # the exclusions were really exercised
+    i, j = np.triu_indices(m.n_balls, 1)
+    d = np.linalg.norm(m.pos_m[j] - m.pos_m[i], axis=1)
+    near = d < m.radius_m[i] + m.radius_m[j] + 1e-3
+    assert np.any(near & (m.body[i] >= 0) & (m.body[i] == m.body[j]))
+    assert np.any(near & (m.fixed[i] == 1) & (m.fixed[j] == 1))
+
+
+def test_build_pairs_small_inputs():
+    """0, 1 and 2 balls: empty lists or the single pair."""
+    for n in (0, 1):
+        pi, pj = build_pairs(np.zeros((n, 3)), np.full(n, 1e-3), np.full(n, -1, np.int64),
+                             np.zeros(n, np.uint8), 1e-4)
+        assert pi.size == pj.size == 0
+    pos = np.array([[0.0, 0.0, 0.0], [2.05e-3, 0.0, 0.0]])
+    body, fixed, r = np.full(2, -1, np.int64), np.zeros(2, np.uint8), np.full(2, 1e-3)
+    pi, pj = build_pairs(pos, r, body, fixed, 1e-4)
+    assert list(pi) == [0] and list(pj) == [1]
+    pi, pj = build_pairs(pos, r, body, fixed, 0.4e-4)        # gap 0.5e-4 > skin
+    assert pi.size == 0
+
+
+def test_carry_history_copies_surviving_pairs_and_counts_lost_bonds(rho, rng):
+    """Surviving pairs keep (shear, fn, bonded) exactly, new pairs start at zero, and
+    every bonded pair that left the list is counted lost."""
+    m = random_model(rng, rho, 300, 0, 10e-3)
+    skin = 3e-4
+    oi, oj = build_pairs(m.pos_m, m.radius_m, m.body, m.fixed, skin)
+    shear = rng.normal(size=(oi.size, 3))
+    fn = rng.normal(size=oi.size)
+    bonded = (rng.random(oi.size) < 0.5).astype(np.uint8)
+    moved = m.pos_m + rng.normal(scale=2e-4, size=m.pos_m.shape)
+    ni, nj = build_pairs(moved, m.radius_m, m.body, m.fixed, skin)
+    s2, f2, b2, lost = carry_history(oi, oj, shear, fn, bonded, ni, nj, m.n_balls)
+    old = {(a, b): k for k, (a, b) in enumerate(zip(oi, oj))}
+    survived = 0
+    for k, key in enumerate(zip(ni, nj)):
+        if key in old:
+            q = old[key]
+            survived += 1
+            assert np.array_equal(s2[k], shear[q]) and f2[k] == fn[q] and b2[k] == bonded[q]
+        else:
+            assert np.all(s2[k] == 0.0) and f2[k] == 0.0 and b2[k] == 0
+    new = set(zip(ni, nj))
+    expected_lost = sum(1 for key, q in old.items() if bonded[q] and key not in new)
+    assert lost == expected_lost > 0
+    assert 0 < survived < len(new)
+
+
+def _jostled_box(rng, rho):
+    m = Model()
+    g = (np.arange(3) + 0.5) * 2.05e-3
+    X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
+    centres = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+    m.add_balls(centres, rng.uniform(0.99e-3, 1.03e-3, 27), density_kg_m3=rho)
+    m.vel_m_s[:] = rng.normal(size=(27, 3)) * 0.3
+    m.angvel_rad_s[:] = rng.normal(size=(27, 3)) * 300.0
+    for k in range(3):
+        n = np.zeros(3)
+        n[k] = 1.0
+        m.add_plane(np.zeros(3), n, fric=0.4)
+        m.add_plane(np.full(3, 6.2e-3), -n, fric=0.4)
+    return m
+
+
+def test_rebuilds_do_not_change_the_dynamics(params, rho, rng):
+    """Small skin (dozens of rebuilds, history carried) vs huge skin (no rebuild): the same
+    trajectory to the bit, with friction, shear springs and bonds carrying history."""
+    m0 = _jostled_box(rng, rho)
+    p = params(fric=0.4, ks_over_kn=0.8, dp_nratio=0.1, dp_sratio=0.1, cb_tenf_N=5.0,
+               cb_shearf_N=0.5)
+    runs = []
+    for skin in (3e-5, 5e-3):
+        m = m0.copy()
+        sim = Simulation(m, p, gravity_m_s2=(0.0, 0.0, -3000.0), dt_s=2e-7, skin_m=skin)
+        n_bonds = sim.install_bonds(gap_m=2e-5)
+        sim.cycle(20000)
+        runs.append((m, sim, n_bonds))
+    (ma, sa, na), (mb, sb, nb) = runs
+    assert na == nb > 5
+    assert 0 < ma.pair_bonded.sum() < na            # bonds held, and some broke
+    assert sa.n_rebuilds > 20 and sb.n_rebuilds == 1
+    assert np.count_nonzero(ma.pair_shear_N.any(axis=1)) > 5   # history really mattered
+    for name in ("pos_m", "vel_m_s", "angvel_rad_s", "wshear_N", "wforce_N"):
+        assert np.array_equal(getattr(ma, name), getattr(mb, name)), name
+    # the contact histories of the pairs both lists hold are identical
+    ka = ma.pair_i * ma.n_balls + ma.pair_j
+    kb = mb.pair_i * mb.n_balls + mb.pair_j
+    common, ia, ib = np.intersect1d(ka, kb, return_indices=True)
+    assert common.size == ka.size                  # the small list is within the big one
+    assert np.array_equal(ma.pair_shear_N[ia], mb.pair_shear_N[ib])
+    assert np.array_equal(ma.pair_fn_N[ia], mb.pair_fn_N[ib])
+    assert np.array_equal(ma.pair_bonded[ia], mb.pair_bonded[ib])
+    rest = np.setdiff1d(np.arange(kb.size), ib)    # pairs only the big list holds: idle
+    assert not mb.pair_bonded[rest].any() and not mb.pair_shear_N[rest].any()
+    assert np.array_equal(sa.energy, sb.energy)
+
+
+def test_build_pairs_cost_is_linear_in_n():
+    """Fixed density (~40 % solid, balls in random order): CPU time per ball at 10k and
+    100k balls <= 2.5x that at 1k (a scaling check, not a speed target). On a quiet machine
+    the ratios are ~1.5 and ~2.05: the binary search of the sorted cell keys adds a log N,
+    cache misses the rest. A busy machine's cache contention inflates the large sizes, so
+    the sizes are timed in interleaved rounds, each size keeps its best time, and up to
+    three rounds are run (a quadratic search fails all of them by far)."""
+    rng = np.random.default_rng(5)
+    clouds = {}
+    for n in (1_000, 10_000, 100_000):
+        r = rng.uniform(0.9e-3, 1.1e-3, n)
+        box = (n * 4.0 / 3.0 * np.pi * 1e-9 / 0.4) ** (1.0 / 3.0)
+        clouds[n] = (rng.uniform(0.0, box, (n, 3)), r, np.full(n, -1, np.int64),
+                     np.zeros(n, np.uint8))
+    build_pairs(*(a[:10] for a in clouds[1_000]), 2e-4)     # compiled / cached
+    best = {n: np.inf for n in clouds}
+    for _ in range(3):
+        for n, (pos, r, body, fixed) in clouds.items():
+            for _ in range(3):
+                t0 = time.process_time()     # CPU time: robust to a busy machine
+                pi, _ = build_pairs(pos, r, body, fixed, 2e-4)
+                per_ball = (time.process_time() - t0) / n
+                best[n] = min(best[n], per_ball)
+                # far off linear: fail now rather than time a quadratic search 9 times
+                assert per_ball < 20.0 * best[1_000], f"{n} balls: {per_ball:.3g} s/ball"
+            assert 1.0 < pi.size / n < 4.0    # the same density of pairs at every size
+        ratios = [best[10_000] / best[1_000], best[100_000] / best[1_000]]
+        if max(ratios) < 2.5:
+            break
+    assert max(ratios) < 2.5, f"per-ball cost ratios {ratios}"
