@@ -28,6 +28,9 @@ the end. ``measure.py`` turns them into the metrics (definitions there).
 
 Outputs (``impact_job``): ``run.h5`` (time series, snapshots, provenance), ``run.xdmf``
 beside it (ParaView opens the snapshots) and ``metrics.json``, each written atomically.
+With a checkpoint path the run is saved every ``dem.checkpoint_interval_steps`` cycles
+(``ImpactCheckpointer``), a job started again resumes from it bit-identically, and the
+checkpoint is deleted once the outputs are in place.
 """
 import json
 import logging
@@ -45,7 +48,7 @@ from .config import si
 from .dem import ContactParams, Simulation
 from .dem import energy as en
 from .dem.clump import mass_properties_voxel
-from .dem.io import load_state, write_xdmf
+from .dem.io import StateFileError, load_state, save_state, write_xdmf
 
 log = logging.getLogger("soilimpact.impact")
 
@@ -58,6 +61,7 @@ REST_FORCE_FRACTION = 1e-2  # ... if its largest unbalanced force also exceeds t
                           # fraction of a mean grain's weight (forces ~0: ratio meaningless)
 LATTICES = ("triangular", "square")   # in-plane lattices tried; layers stacked straight
 RUN_FORMAT = "soilimpact-impact-run"
+CHECKPOINT_FORMAT = "impact-checkpoint"
 
 
 
@@ -378,6 +382,20 @@ class _Recorder:
             return True
         return float(np.linalg.norm(m.vel_m_s[:nc][part], axis=1).max()) < rest_velocity
 
+    def state(self):
+        """The recorder's scalars (a checkpoint's JSON part; the series go to extra())."""
+        return {"last_step": self.last_step, "phase": self.phase, "prev_v": self.prev_v,
+                "prev_t": self.prev_t}
+
+    def extra(self):
+        return {f"ts__{k}": v for k, v in self.arrays().items()}
+
+    def restore(self, state, extra):
+        self.last_step, self.phase = state["last_step"], state["phase"]
+        self.prev_v, self.prev_t = state["prev_v"], state["prev_t"]
+        for k in self.series:
+            self.series[k] = extra[f"ts__{k}"].tolist()
+
     def arrays(self):
         out = {}
         for k, v in self.series.items():
@@ -401,62 +419,110 @@ def snapshot(sim, ref_pos, label):
 
 
 def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=None,
-               clearance_m=CLEARANCE_M):
+               clearance_m=CLEARANCE_M, checkpointer=None, resume=None):
     """Run the impact stage on ``sim`` (column + impactor, gravity 0, no local damping).
 
     Returns an ImpactRun. The column balls must be the first balls of the model (the
     impactor's pebbles are appended after them). clearance_m: where the free-flight skip
     leaves the impactor above the column top.
+
+    checkpointer: an ImpactCheckpointer (or None): the run is saved every
+    ``checkpointer.every(check_every)`` cycles inside each Simulation.run (whole check
+    intervals, so the checks of a resumed run fall where they fall in an uninterrupted
+    one). resume: (progress, extra) of a checkpoint (``sim`` then being its state): the
+    run goes on from there and ends bit-identical to an uninterrupted one.
     """
     t_wall = time.perf_counter()
     m = sim.model
     nc = int(np.sum(m.body < 0))
     if np.any(m.body[:nc] >= 0):
         raise ValueError("run_impact: the column balls must precede the impactor's pebbles")
-    floor_z = _floor_z(m)
-    length0 = measure.column_top(m.pos_m[:nc], m.radius_m[:nc]) - floor_z
     max_time = float(impact_si["max_time_s"])
     rest_v = float(impact_si["rest_velocity_m_s"])
-    ref_pos = m.pos_m.copy()
-    rec = _Recorder(sim, imp, nc, length0, floor_z, sample_steps)
-    snaps = {"initial": snapshot(sim, ref_pos, "initial")}
-    events = {"start_s": float(m.time_s), "start_step": int(m.step)}
-    step0 = m.step
 
-    skipped = 0.0
-    if impact_si["free_flight_skip"]:
-        top = measure.column_top(m.pos_m[:nc], m.radius_m[:nc])
-        dz = (top + clearance_m) - imp.bottom_z(m)
-        if dz < 0:
-            skipped = -dz / v0_m_s
-            imp.translate_z(m, dz)
-            m.time_s += skipped
-            sim.rebuild()
-            log.info("free flight skipped: %.3f mm in %.6g s (impactor %.3g mm above the top)",
-                     -dz * 1e3, skipped, clearance_m * 1e3)
-    rec.record(force=True)
-    sim.cycle(1)                          # energies now hold the start state
-    e_start = sim.energy.copy()
-    rec.record(force=True)
-    # The skip assumes a column at rest: with velocities zeroed at hand-over but forces
-    # not in balance the column keeps moving during a flight that the skip leaves out.
-    aratio, fmax, _ = sim.unbalanced()
-    events.update(column_aratio_start=float(aratio), column_max_unbalanced_N_start=float(fmax))
-    grain_weight = float(np.mean(m.mass_kg[:nc])) * 9.81
-    if aratio > REST_ARATIO and fmax > REST_FORCE_FRACTION * grain_weight:
-        log.warning("the column is not at rest at the start of the impact stage: mean "
-                    "unbalanced-force ratio %.3g (> %g), largest unbalanced force %.3g N%s",
-                    aratio, REST_ARATIO, fmax,
-                    "; the free-flight skip leaves out its motion during the flight"
-                    if skipped > 0 else "")
+    if resume is None:
+        floor_z = _floor_z(m)
+        length0 = measure.column_top(m.pos_m[:nc], m.radius_m[:nc]) - floor_z
+        ref_pos = m.pos_m.copy()
+        rec = _Recorder(sim, imp, nc, length0, floor_z, sample_steps)
+        snaps = {"initial": snapshot(sim, ref_pos, "initial")}
+        events = {"start_s": float(m.time_s), "start_step": int(m.step)}
+        wall_before = 0.0
+        skipped = 0.0
+        if impact_si["free_flight_skip"]:
+            top = measure.column_top(m.pos_m[:nc], m.radius_m[:nc])
+            dz = (top + clearance_m) - imp.bottom_z(m)
+            if dz < 0:
+                skipped = -dz / v0_m_s
+                imp.translate_z(m, dz)
+                m.time_s += skipped
+                sim.rebuild()
+                log.info("free flight skipped: %.3f mm in %.6g s (impactor %.3g mm above the "
+                         "top)", -dz * 1e3, skipped, clearance_m * 1e3)
+        rec.record(force=True)
+        sim.cycle(1)                          # energies now hold the start state
+        e_start = sim.energy.copy()
+        rec.record(force=True)
+        # The skip assumes a column at rest: with velocities zeroed at hand-over but forces
+        # not in balance the column keeps moving during a flight that the skip leaves out.
+        aratio, fmax, _ = sim.unbalanced()
+        events.update(column_aratio_start=float(aratio),
+                      column_max_unbalanced_N_start=float(fmax))
+        grain_weight = float(np.mean(m.mass_kg[:nc])) * 9.81
+        if aratio > REST_ARATIO and fmax > REST_FORCE_FRACTION * grain_weight:
+            log.warning("the column is not at rest at the start of the impact stage: mean "
+                        "unbalanced-force ratio %.3g (> %g), largest unbalanced force %.3g N%s",
+                        aratio, REST_ARATIO, fmax,
+                        "; the free-flight skip leaves out its motion during the flight"
+                        if skipped > 0 else "")
+        travel = v0_m_s * sim.dt_s
+        margin = max(2.0 * travel * sample_steps, sim.skin_m)
+        cur = {"stage": "bulk", "site": None}
+    else:
+        prog, extra = resume
+        floor_z, length0 = prog["floor_z"], prog["length0_m"]
+        skipped, travel, margin = prog["skipped_s"], prog["travel_m"], prog["margin_m"]
+        events, wall_before = prog["events"], prog["run_wall_s"]
+        ref_pos, e_start = extra["ref_pos_m"], extra["energy_start_J"]
+        rec = _Recorder(sim, imp, nc, length0, floor_z, sample_steps)
+        rec.restore(prog["recorder"], extra)
+        snaps = _snapshots_from(prog["snapshots"], extra)
+        sim.n_rebuilds, sim.lost_bonds = prog["n_rebuilds"], prog["lost_bonds"]
+        cur = {k: prog[k] for k in ("stage", "site", "call_start", "call_max")}
+    step0 = events["start_step"]
+    pending = [resume is not None]           # the Simulation.run the checkpoint was in
+
+    def save(s):
+        prog = dict(cur, floor_z=floor_z, length0_m=length0, skipped_s=skipped,
+                    travel_m=travel, margin_m=margin, events=events,
+                    run_wall_s=wall_before + time.perf_counter() - t_wall,
+                    recorder=rec.state(), n_rebuilds=s.n_rebuilds, lost_bonds=s.lost_bonds,
+                    snapshots={k: {"label": v["label"], "time_s": v["time_s"],
+                                   "step": v["step"]} for k, v in snaps.items()})
+        extra = {"ref_pos_m": ref_pos, "energy_start_J": e_start}
+        extra.update(rec.extra())
+        for label, snap in snaps.items():
+            for k, v in snap.items():
+                if isinstance(v, np.ndarray):
+                    extra[f"snap__{label}__{k}"] = v
+        checkpointer.save(s, prog, extra)
+
+    def seg(site, max_steps, stop, check_every, label):
+        """Simulation.run at call site ``site`` (continued where a checkpoint left it)."""
+        if pending[0]:
+            pending[0] = False
+            if cur["site"] != site:
+                raise AssertionError(f"checkpoint taken at {cur['site']}, resumed at {site}")
+        else:
+            cur.update(site=site, call_start=int(m.step), call_max=int(max_steps))
+        left = cur["call_max"] - (m.step - cur["call_start"])
+        ck = None if checkpointer is None else (checkpointer.every(check_every), save)
+        return sim.run(left, stop=stop, check_every=check_every, progress=progress,
+                       checkpoint=ck, label=label)
 
     # (1) approach: bulk flight while the gap exceeds a margin (the column top is re-read at
     # every check: a column that is not quite at rest may rise to meet the impactor), then
     # cycle by cycle to catch the first contact
-    rec.phase = 0
-    travel = v0_m_s * sim.dt_s
-    margin = max(2.0 * travel * sample_steps, sim.skin_m)
-
     def gap():
         return imp.bottom_z(m) - measure.column_top(m.pos_m[:nc], m.radius_m[:nc])
 
@@ -468,22 +534,28 @@ def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=
         rec.record()
         return rec.in_contact()
 
-    while not rec.in_contact() and gap() >= margin:
-        n_bulk = max(int((gap() - margin) / (v0_m_s * sim.dt_s)), 1)
-        sim.run(n_bulk + sample_steps, stop=stop_bulk, check_every=sample_steps,
-                progress=progress, label="impact approach")
-    if not rec.in_contact():
-        n_fine = int(10 * (margin + max(gap(), 0.0)) / travel) + 1000
-        if not sim.run(n_fine, stop=stop_contact, check_every=1, progress=progress,
-                       label="impact approach"):
-            raise RuntimeError(f"the impactor did not reach the column within {n_fine} cycles")
-    rec.record(force=True)
-    t_contact = float(m.time_s)
-    events.update(first_contact_s=t_contact, first_contact_step=int(m.step))
-    snaps["first_contact"] = snapshot(sim, ref_pos, "first_contact")
-    log.info("first contact at t = %.6g s (step %d)", t_contact, m.step)
+    if cur["stage"] == "bulk":
+        rec.phase = 0
+        if pending[0]:
+            seg("bulk", None, stop_bulk, sample_steps, "impact approach")
+        while not rec.in_contact() and gap() >= margin:
+            n_bulk = max(int((gap() - margin) / (v0_m_s * sim.dt_s)), 1)
+            seg("bulk", n_bulk + sample_steps, stop_bulk, sample_steps, "impact approach")
+        cur["stage"] = "fine"
+    if cur["stage"] == "fine":
+        if pending[0] or not rec.in_contact():
+            n_fine = int(10 * (margin + max(gap(), 0.0)) / travel) + 1000
+            if not seg("fine", n_fine, stop_contact, 1, "impact approach"):
+                raise RuntimeError(f"the impactor did not reach the column within "
+                                   f"{cur['call_max']} cycles")
+        rec.record(force=True)
+        events.update(first_contact_s=float(m.time_s), first_contact_step=int(m.step))
+        snaps["first_contact"] = snapshot(sim, ref_pos, "first_contact")
+        log.info("first contact at t = %.6g s (step %d)", m.time_s, m.step)
+        cur["stage"] = "loading"
+    t_contact = events["first_contact_s"]
 
-    def run_until(cond, label):
+    def run_until(cond, site, label):
         """Cycle until cond() or max_time after first contact; True if cond() was met."""
         met = [False]
 
@@ -494,30 +566,36 @@ def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=
                 return True
             return s.model.time_s - t_contact >= max_time
 
+        if pending[0]:
+            seg(site, None, stop, sample_steps, label)
         while not met[0] and m.time_s - t_contact < max_time:
             left = max(int((max_time - (m.time_s - t_contact)) / sim.dt_s), 1)
-            sim.run(left + sample_steps, stop=stop, check_every=sample_steps,
-                    progress=progress, label=label)
+            seg(site, left + sample_steps, stop, sample_steps, label)
         return met[0]
 
     # (2) loading until the impactor's downward velocity reaches zero
-    rec.phase = 1
-    if run_until(lambda: imp.velocity(m)[2] >= 0.0, "impact loading"):
-        rec.record(force=True)
-        events.update(zero_velocity_s=float(m.time_s), zero_velocity_step=int(m.step))
-        snaps["zero_velocity"] = snapshot(sim, ref_pos, "zero_velocity")
-        log.info("zero velocity at t = %.6g s (%.6g s after first contact), impactor bottom "
-                 "%.3f mm above the floor", m.time_s, m.time_s - t_contact,
-                 (imp.bottom_z(m) - floor_z) * 1e3)
+    if cur["stage"] == "loading":
+        rec.phase = 1
+        if run_until(lambda: imp.velocity(m)[2] >= 0.0, "loading", "impact loading"):
+            rec.record(force=True)
+            events.update(zero_velocity_s=float(m.time_s), zero_velocity_step=int(m.step))
+            snaps["zero_velocity"] = snapshot(sim, ref_pos, "zero_velocity")
+            log.info("zero velocity at t = %.6g s (%.6g s after first contact), impactor "
+                     "bottom %.3f mm above the floor", m.time_s, m.time_s - t_contact,
+                     (imp.bottom_z(m) - floor_z) * 1e3)
+            cur["stage"] = "rebound"
+        else:
+            cur["stage"] = "max_time"
+            log.warning("the impactor did not come to zero velocity within max_time_s = %g s",
+                        max_time)
+    if cur["stage"] == "rebound":
         # (3) on until separated and the column at rest
         rec.phase = 2
         at_rest = run_until(lambda: not rec.in_contact() and rec.column_at_rest(rest_v),
-                            "impact rebound")
+                            "rebound", "impact rebound")
         stop_reason = "rest" if at_rest else "max_time"
     else:
         stop_reason = "max_time"
-        log.warning("the impactor did not come to zero velocity within max_time_s = %g s",
-                    max_time)
     rec.record(force=True)
     events.update(end_s=float(m.time_s), end_step=int(m.step))
     snaps["final"] = snapshot(sim, ref_pos, "final")
@@ -527,8 +605,20 @@ def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=
                      energy_start=e_start, energy_end=sim.energy.copy(), n_column=nc,
                      length0_m=float(length0), floor_z=floor_z, free_flight_skipped_s=skipped,
                      stop_reason=stop_reason, steps=int(m.step - step0), dt_s=float(sim.dt_s),
-                     wall_s=time.perf_counter() - t_wall, n_rebuilds=sim.n_rebuilds,
-                     lost_bonds=sim.lost_bonds)
+                     wall_s=wall_before + time.perf_counter() - t_wall,
+                     n_rebuilds=sim.n_rebuilds, lost_bonds=sim.lost_bonds)
+
+
+def _snapshots_from(meta, extra):
+    snaps = {}
+    for label, info in meta.items():
+        snap = dict(info)
+        prefix = f"snap__{label}__"
+        for k, v in extra.items():
+            if k.startswith(prefix):
+                snap[k[len(prefix):]] = v
+        snaps[label] = snap
+    return snaps
 
 
 # --------------------------------------------------------------------------- metrics
@@ -664,6 +754,75 @@ def impact_metrics(run, imp, v0_m_s, slab_m=None):
     return out
 
 
+# --------------------------------------------------------------------------- checkpoints
+class ImpactCheckpointer:
+    """Checkpoints of one impact run (``dem.checkpoint_interval_steps``).
+
+    A checkpoint is a DEM state file (dem.io.save_state: the whole model with the impactor,
+    contact histories, bonds, energies, dt) whose root attribute ``progress`` (JSON) says
+    where the run stood and whose /extra holds what it had accumulated (see run_impact's
+    ``save``). It is keyed on a hash of the run's configuration (``key_parts``: config
+    sections, v0, sampling, the column file's bytes) and the code version: a checkpoint of
+    another configuration or velocity is ignored.
+    """
+
+    def __init__(self, path, every_steps, key_parts):
+        import hashlib
+        from . import __version__
+        self.path = os.fspath(path)
+        self.every_steps = int(every_steps)
+        text = json.dumps(dict(key_parts, version=__version__, format=CHECKPOINT_FORMAT),
+                          sort_keys=True, default=str)
+        self.key = hashlib.sha256(text.encode()).hexdigest()
+        self.t0 = time.perf_counter()
+        self.wall_before = 0.0
+
+    def every(self, check_every):
+        """Checkpoint interval rounded up to whole check intervals."""
+        return max(1, -(-self.every_steps // int(check_every))) * int(check_every)
+
+    def wall_s(self):
+        """Wall-clock seconds of this job, earlier (killed) attempts included."""
+        return self.wall_before + time.perf_counter() - self.t0
+
+    def save(self, sim, prog, extra):
+        prog = dict(prog, job_wall_s=self.wall_s())
+        os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
+        save_state(self.path, sim, meta={"stage": CHECKPOINT_FORMAT, "config_key": self.key,
+                                         "progress": json.dumps(prog)}, extra=extra)
+
+    def load(self):
+        """(sim, progress, extra) from a checkpoint of this configuration, or None."""
+        if not os.path.exists(self.path):
+            return None
+        try:
+            sim, meta, extra = load_state(self.path)
+        except StateFileError as exc:
+            log.warning("ignoring unusable checkpoint: %s", exc)
+            return None
+        if meta.get("stage") != CHECKPOINT_FORMAT or meta.get("config_key") != self.key:
+            log.warning("ignoring checkpoint %s of another configuration or velocity",
+                        self.path)
+            return None
+        prog = meta["progress"]
+        prog = json.loads(prog) if isinstance(prog, str) else prog
+        self.wall_before = float(prog.get("job_wall_s", 0.0))
+        return sim, prog, extra
+
+    def remove(self):
+        if os.path.exists(self.path):
+            os.remove(self.path)
+
+
+def _file_sha256(path):
+    import hashlib
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 # --------------------------------------------------------------------------- files
 def _unit(name):
     for suffix, unit in (("_m_s", "m/s"), ("_kg_m2", "kg m^2"), ("_kg", "kg"), ("_N", "N"),
@@ -679,6 +838,11 @@ def _json_default(o):
     if isinstance(o, np.ndarray):
         return o.tolist()
     raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+# metrics.json keys that are wall-clock measurements (they differ between two otherwise
+# bit-identical runs, a resumed one included); run.h5 holds none
+WALL_CLOCK_KEYS = ("wall_s",)
 
 
 def write_run(path, run, attrs):
@@ -737,12 +901,17 @@ def _clean(x):
 
 def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_path, xdmf_path,
                sample_steps=SAMPLE_STEPS, code_version=None, clearance_m=CLEARANCE_M,
-               axis_xy=(0.0, 0.0)):
+               axis_xy=(0.0, 0.0), checkpoint_path=None):
     """One velocity of the study: column file in, run.h5 + run.xdmf + metrics.json out.
 
     material, impact, dem: those config sections as in config.yaml (mm keys; converted
     here). clearance_m, axis_xy: where the free-flight skip leaves the impactor and where
-    its axis is (sensitivity checks only; the study uses the defaults). Returns the metrics.
+    its axis is (sensitivity checks only; the study uses the defaults). checkpoint_path:
+    the run is saved there every ``dem.checkpoint_interval_steps`` cycles (whole sampling
+    intervals), a job started again resumes from a checkpoint of the same configuration
+    and velocity (ending bit-identical to an uninterrupted run, wall-clock fields apart:
+    ``WALL_CLOCK_KEYS``), and the checkpoint is deleted once the outputs are written.
+    Returns the metrics.
     """
     t0 = time.perf_counter()
     if code_version is None:
@@ -766,17 +935,34 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
         log.warning("column top %.6f m differs from the file's column_top_m %.6f m", top,
                     meta["column_top_m"])
     imp = add_impactor(model, imp_cfg, top, v0_m_s, fric=mat["fric"], axis_xy=axis_xy)
-    sim = Simulation(model, ContactParams.from_config(mat), gravity_m_s2=(0.0, 0.0, 0.0),
-                     local_damping=0.0, timestep_safety=dem_si["timestep_safety"],
-                     skin_m=dem_si["verlet_skin_m"],
-                     max_overlap_fraction=dem_si["max_overlap_fraction"])
-    if imp.shape == "clump":
-        sim.place_pebbles()
-    n_bonds = int(model.pair_bonded.sum())
+    ck = resume = None
+    if checkpoint_path:
+        ck = ImpactCheckpointer(checkpoint_path, dem_si["checkpoint_interval_steps"],
+                                {"sections": sections, "v0_m_s": float(v0_m_s),
+                                 "sample_steps": int(sample_steps),
+                                 "clearance_m": float(clearance_m),
+                                 "axis_xy": [float(a) for a in axis_xy],
+                                 "column_sha256": _file_sha256(column_path)})
+        loaded = ck.load()
+        if loaded is not None:
+            sim, prog, extra = loaded
+            resume = (prog, extra)
+            t0 -= ck.wall_before
+            log.info("resumed from checkpoint %s at step %d (%s)", checkpoint_path,
+                     sim.model.step, prog["stage"])
+    if resume is None:
+        sim = Simulation(model, ContactParams.from_config(mat), gravity_m_s2=(0.0, 0.0, 0.0),
+                         local_damping=0.0, timestep_safety=dem_si["timestep_safety"],
+                         skin_m=dem_si["verlet_skin_m"],
+                         max_overlap_fraction=dem_si["max_overlap_fraction"])
+        if imp.shape == "clump":
+            sim.place_pebbles()
+    n_bonds = int(sim.model.pair_bonded.sum())
     log.info("impact v0 = %g m/s: %d column balls (%d bonds), impactor %s (%d pebbles), "
              "dt %.3g s", v0_m_s, nc, n_bonds, imp.shape, imp.n_pebbles, sim.dt_s)
     run = run_impact(sim, imp, v0_m_s, imp_cfg, sample_steps=sample_steps,
-                     progress=dem_si["progress_interval_s"], clearance_m=clearance_m)
+                     progress=dem_si["progress_interval_s"], clearance_m=clearance_m,
+                     checkpointer=ck, resume=resume)
     metrics = impact_metrics(run, imp, v0_m_s)
     metrics["d0_packing_mm"] = _mm(meta.get("d0_m"))
     effective = dict(col_cfg)
@@ -796,6 +982,8 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
     metrics["seed"] = meta.get("seed")
     metrics = _clean(metrics)
     write_metrics(metrics_path, metrics)
+    if ck is not None:
+        ck.remove()                       # the outputs are complete: nothing to resume
     log.info("metrics: %s", json.dumps({k: v for k, v in metrics.items()
                                         if not isinstance(v, (dict, list))}))
     return metrics

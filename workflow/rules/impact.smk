@@ -32,6 +32,9 @@ rule impact:
         material=IMPACT_PARAMS["material"],
         impact=IMPACT_PARAMS["impact"],
         dem=IMPACT_PARAMS["dem"],
+        # not an output: it survives a killed job, and a job started again
+        # (--rerun-incomplete) resumes from it; deleted once the outputs are written
+        checkpoint=out("impact/v{v}/run.ckpt.h5"),
     log:
         out("logs/impact/v{v}.log"),
     threads: 1

@@ -9,4 +9,5 @@ from soilimpact.rulelog import rule_log  # noqa: E402
 with rule_log(snakemake.log[0]):
     impact_job(snakemake.input.column, snakemake.params.v0_m_s, snakemake.params.material,
                snakemake.params.impact, snakemake.params.dem, snakemake.output.metrics,
-               snakemake.output.run, snakemake.output.xdmf)
+               snakemake.output.run, snakemake.output.xdmf,
+               checkpoint_path=snakemake.params.checkpoint)
