@@ -706,18 +706,29 @@ def impact_metrics(run, imp, v0_m_s, slab_m=None):
     fin = measure.measure_state(pos, r, mass, bonds, slab_m=slab_m, floor_z=run.floor_z,
                                 contact_gap_m=gap)
     still = run.stop_reason != "rest"
-    res_note = None
-    if still:
-        res_note = ("the run ended at max_time_s before the impactor separated and the column "
-                    "came to rest; residual values are those of that instant")
     L_res = fin["length_m"]
-    out["eps1_residual"] = measure.axial_strain(L0, L_res)
-    out["axial_deformation_residual_mm"] = None if L_res is None else _mm(L0 - L_res)
-    notes["eps1_residual"] = fin["length_note"] or res_note
-    notes["axial_deformation_residual_mm"] = notes["eps1_residual"]
-    out["d_residual_mm"] = _mm(fin["end"]["d_m"])
-    out["d0_over_d_residual"] = measure.ratio(d0, fin["end"]["d_m"])
-    notes["d0_over_d_residual"] = fin["end"]["note"] or notes["d0_mm"] or res_note
+    # the same measures at the last instant of the run, whatever the run's end
+    out["eps1_at_end"] = measure.axial_strain(L0, L_res)
+    out["d0_over_d_at_end"] = measure.ratio(d0, fin["end"]["d_m"])
+    notes["eps1_at_end"] = fin["length_note"]
+    notes["d0_over_d_at_end"] = fin["end"]["note"] or notes["d0_mm"]
+    if still:
+        # a run stopped at max_time_s has no residual state (the impactor may still be
+        # driving into the column): residual measures are undefined, not that instant's
+        res_note = ("the run ended at impact.max_time_s before the impactor separated and "
+                    "the column came to rest: no residual state (see *_at_end)")
+        for k in ("eps1_residual", "axial_deformation_residual_mm", "d_residual_mm",
+                  "d0_over_d_residual"):
+            out[k] = None
+            notes[k] = res_note
+    else:
+        out["eps1_residual"] = out["eps1_at_end"]
+        out["axial_deformation_residual_mm"] = None if L_res is None else _mm(L0 - L_res)
+        notes["eps1_residual"] = fin["length_note"]
+        notes["axial_deformation_residual_mm"] = notes["eps1_residual"]
+        out["d_residual_mm"] = _mm(fin["end"]["d_m"])
+        out["d0_over_d_residual"] = out["d0_over_d_at_end"]
+        notes["d0_over_d_residual"] = notes["d0_over_d_at_end"]
     out["mushroom_profile_residual"] = _profile_mm(fin["profile"])
     out["n_splashed"] = fin["n_splashed"]
     out["splashed_mass_fraction"] = fin["splashed_mass_fraction"]

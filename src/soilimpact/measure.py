@@ -65,8 +65,12 @@ DEFINITIONS = {
     "eps1": "(L0 - L)/L0 at the impactor's zero-velocity instant; L0 = initial column length "
             "(top of the highest ball above the floor), L = height of the impactor's lowest "
             "point above the floor (it touches the column top)",
+    "eps1_at_end": "(L0 - L_end)/L0, L_end = top of the main cluster above the floor at the "
+                   "last instant of the run, whatever ended it",
+    "d0_over_d_at_end": "d0 / d at the last instant of the run, whatever ended it",
     "eps1_residual": "(L0 - L_res)/L0, L_res = top of the main cluster above the floor in the "
-                     "final state (impactor separated, column at rest or max_time_s reached)",
+                     "residual state (impactor separated, column at rest); undefined when the run "
+                     "ended at max_time_s first",
     "axial_deformation_mm": "L0 - L at the zero-velocity instant, mm",
     "axial_deformation_residual_mm": "L0 - L_res in the final state, mm",
     "d0_mm": "initial end diameter: 2 max(rho + r) over the main-cluster balls of the top slab "

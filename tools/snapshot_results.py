@@ -1,0 +1,49 @@
+#!/usr/bin/env python3
+"""Copy a finished study's figures and tables into docs/results/ with what produced them.
+
+Usage: python tools/snapshot_results.py [OUTDIR=results] [DEST=docs/results]
+
+Writes DEST/README.md listing the code version recorded by every job, the configuration
+(DEST/config.yaml, the study's provenance) and each stage's wall time, so a reader sees the
+outcome of a full-scale run without running anything.
+"""
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import yaml
+
+out = Path(sys.argv[1] if len(sys.argv) > 1 else "results")
+dest = Path(sys.argv[2] if len(sys.argv) > 2 else "docs/results")
+dest.mkdir(parents=True, exist_ok=True)
+copied = []
+for rel in ("figures/fig2_theory.png", "figures/fig4_shapes.png", "figures/fig5_axial.png",
+            "figures/fig6_lateral.png", "tables/comparison.md", "tables/comparison.csv",
+            "tables/claims.md", "tables/claims.csv", "theory/table1.md", "packing/qa.json",
+            "provenance.txt"):
+    src = out / rel
+    if src.is_file():
+        shutil.copy2(src, dest / src.name)
+        copied.append(src.name)
+qa = json.loads((out / "packing/qa.json").read_text())
+rows = []
+versions = set()
+for m in sorted(out.glob("impact/v*/metrics.json"), key=lambda p: float(p.parent.name[1:])):
+    d = json.loads(m.read_text())
+    shutil.copy2(m, dest / f"metrics_{m.parent.name}.json")
+    versions.add(d.get("code_version"))
+    rows.append(f"| {d['v0_m_s']:g} | {d['wall_s']:.0f} | {d['steps']} | {d.get('stop_reason')} |")
+cfg_text = (out / "provenance.txt").read_text() if (out / "provenance.txt").is_file() else ""
+lines = ["# Results of a full-scale run", "",
+         f"Produced by `snakemake --cores 2` with `config/config.yaml` (outdir `{out}`); "
+         f"copied here by `tools/snapshot_results.py`.", "",
+         f"- code versions recorded by the jobs: {', '.join(sorted(v for v in versions if v))}",
+         f"- packing: {qa['n_balls']} balls, height {qa['height_mm']:.2f} mm, mass "
+         f"{qa['mass_kg']:.4f} kg, porosity {qa['porosity']:.3f}, aratio {qa['aratio']:.2e}, "
+         f"{qa['steps']} steps, wall {qa['wall_s']:.0f} s (2 shared cores)", "",
+         "| v0 (m/s) | impact wall s | steps | stop |", "|---|---|---|---|", *rows, "",
+         "Files: " + ", ".join(copied), "",
+         "The full configuration and package versions are in `provenance.txt`."]
+(dest / "README.md").write_text("\n".join(lines) + "\n")
+print(f"wrote {dest}/README.md and {len(copied)} files")
