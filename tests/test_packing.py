@@ -158,3 +158,23 @@ def _settle_checkpointed(ckpt):
             return int(f["model"].attrs["step"]) > prog["stage_start"]
     except (OSError, KeyError):
         return False
+
+
+def test_reduced_config_packing_meets_the_acceptance_criteria():
+    """config/ci.yaml's column (464 balls) against issue 4's relative criteria: height and
+    mass within 2 % of the targets, aratio below its target, every layer's porosity within
+    0.02 of the column's, mean overlap below 0.5 % of the mean radius (under a minute)."""
+    from soilimpact.config import si
+    from soilimpact.packing import make_column
+    cfg = load_config(REPO / "config" / "ci.yaml")
+    col = cfg["column"]
+    _, qa = make_column(si(cfg))
+    mass = col["bulk_density_kg_m3"] * math.pi * (col["radius_mm"] * 1e-3) ** 2 \
+        * col["length_mm"] * 1e-3
+    assert qa["n_balls"] == col["n_balls"]
+    assert qa["height_mm"] == pytest.approx(col["length_mm"], rel=0.02)
+    assert qa["mass_kg"] == pytest.approx(mass, rel=0.02)
+    assert qa["aratio_reached"] and qa["aratio"] < cfg["settling"]["aratio_target"]
+    assert max(abs(p - qa["porosity"]) for p in qa["porosity_per_layer"]) <= 0.02
+    assert qa["mean_overlap_over_mean_radius"] < 0.005
+    assert len(qa["porosity_per_layer"]) == col["n_layers"]
