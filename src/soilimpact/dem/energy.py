@@ -7,7 +7,11 @@ external agents accumulate. The balance checked is
     = the same sum at the start,
 
 and its error is reported relative to the largest magnitude among the terms. Velocities are
-the leapfrog mid-step ones, so the balance closes to O(dt^2), not to round-off.
+the leapfrog mid-step ones, so the balance closes to O(dt), not to round-off: E_kin at
+v(t + dt/2) is paired with E_strain at x(t) (an O(dt) offset while contacts are active, gone
+in free flight), and dissipated work is booked as F_d(t) . v(t - dt/2) dt rather than with
+the step's mean velocity (an O(dt) error that accumulates). Measured on bouncing balls
+(tests/dem/test_energy.py): about 1 % at 100 steps per contact duration, halving with dt.
 """
 import numpy as np
 

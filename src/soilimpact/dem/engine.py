@@ -1,19 +1,25 @@
 """One DEM cycle and the loop that runs it: neighbours -> forces -> law of motion.
 
 ``advance`` (njit) runs up to ``n`` cycles without returning to Python and stops early when
-the Verlet list must be rebuilt or something blew up. ``Simulation`` (Python) orchestrates:
-it rebuilds neighbour lists (carrying contact histories), updates the automatic time step,
-evaluates stop conditions every ``check_every`` cycles, logs progress and writes checkpoints.
+the Verlet list must be rebuilt or something blew up; it is the plain reference loop.
+``Simulation`` runs the same cycle with the fast kernels of ``kernels.py`` (same law, same
+force sums, same trajectories; one thread or numba threads, bit-identical for any thread
+count) and orchestrates: it rebuilds neighbour lists (carrying contact histories) and the
+per-rebuild data of the kernels, updates the automatic time step, evaluates stop conditions
+every ``check_every`` cycles, logs progress and writes checkpoints.
 """
 import logging
 import math
+import os
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numba import njit
 
 from . import energy as en
+from . import kernels as kn
 from .clump import bodies_kinetic_energy, integrate_bodies, place_pebbles
 from .forces import ERR_NONFINITE, ERR_OVERLAP, pair_forces, wall_forces
 from .integrate import (integrate_balls, integrate_walls, kinetic_energy,
@@ -107,11 +113,13 @@ class Simulation:
     dt = safety * stiffness_timestep (recomputed at each neighbour rebuild) unless dt_s is
     given; skin_m: Verlet skin; max_overlap_fraction: blow-up guard. energy and
     restore_dt_s resume a saved run (io.load_state) without recomputing anything.
+    threads: numba threads for the cycle (None: the environment variable
+    ``SOILIMPACT_THREADS``, else 1); results are bit-identical for any thread count.
     """
 
     def __init__(self, model, params, gravity_m_s2=(0.0, 0.0, 0.0), local_damping=0.0,
                  timestep_safety=0.8, skin_m=2e-4, max_overlap_fraction=0.5, dt_s=None,
-                 energy=None, restore_dt_s=None):
+                 energy=None, restore_dt_s=None, threads=None):
         self.model = model
         self.params = params
         self.gravity = np.asarray(gravity_m_s2, np.float64).reshape(3).copy()
@@ -125,7 +133,12 @@ class Simulation:
         self.err = np.zeros(3, np.int64)
         self.fmag = np.zeros(model.n_balls)
         self.n_rebuilds = 0
+        self.n_wall_rebuilds = 0
         self.lost_bonds = 0
+        if threads is None:
+            threads = int(os.environ.get("SOILIMPACT_THREADS", "1") or 1)
+        self.threads = int(threads)
+        self._k = None                     # per-rebuild data of the kernels (see _prepare)
         if model.pos_ref_m.shape[0] != model.n_balls or np.isinf(model.pos_ref_m).any():
             self.rebuild()
         elif restore_dt_s is not None:
@@ -150,6 +163,79 @@ class Simulation:
         m.pos_ref_m = m.pos_m.copy()
         self.n_rebuilds += 1
         self.update_timestep()
+        self._prepare()
+
+    # ---------------------------------------------------------------- kernel data
+    def _pair_key(self):
+        p = self.params
+        return (p.emod_Pa, p.ks_over_kn, p.dp_nratio, p.dp_sratio, p.kn_const_N_m,
+                p.ks_const_N_m, p.gamma_n_per_s)
+
+    def _wall_key(self):
+        m = self.model
+        return (m.wkind, m.wdir, m.wradius_m, m.wextent_m, m.wmass_kg, m.wactive)
+
+    def _prepare(self):
+        """Per-pair constants, offsets and contact lists for the model's current pair list,
+        then the wall candidates. Called after every rebuild and whenever their inputs
+        changed (``_check_prepared``)."""
+        m, p = self.model, self.params
+        n, npair = m.n_balls, m.pair_i.shape[0]
+        # working arrays allocated by numpy (transparent huge pages: fewer TLB misses)
+        pi, pj = np.empty(npair, np.uint32), np.empty(npair, np.uint32)
+        iptr, inv = np.empty(n + 1, np.int64), np.empty((n, 2))
+        if not kn.prepare_pairs(m.pair_i, m.pair_j, m.mass_kg, m.inertia_kg_m2, n, pi, pj,
+                                iptr, inv):
+            raise ValueError("Model pair list is not sorted by (i, j) with i < j < n_balls")
+        self._k = {"pair_i": m.pair_i, "pair_key": self._pair_key(),
+                   "radius": m.radius_m.copy(), "mass": m.mass_kg.copy(),
+                   "inertia": m.inertia_kg_m2.copy(), "pi": pi, "pj": pj, "iptr": iptr,
+                   "inv": inv, "bs": np.empty((n, kn.NBS)), "acc": np.zeros((n, 8)),
+                   "lbuf": np.empty(npair, np.uint32), "nwbuf": np.empty(npair, np.uint32),
+                   "lp": np.array([p.emod_Pa, p.ks_over_kn, p.kn_const_N_m, p.ks_const_N_m,
+                                   p.dp_nratio, p.dp_sratio, p.gamma_n_per_s], np.float64),
+                   # contact lists per block of balls, sorted into touching / apart at
+                   # the next cycle (nl[2] = 1)
+                   "nseg": np.zeros(((n + kn.BALL_BLOCK - 1) // kn.BALL_BLOCK, 2), np.int64),
+                   "alist": np.zeros(npair, np.uint32), "ilist": np.zeros(npair, np.uint32),
+                   "gbuf": np.empty(npair, np.uint32),
+                   "nl": np.array([0, 0, 1], np.int64)}
+        self._prepare_walls()
+
+    def _prepare_walls(self):
+        m, p = self.model, self.params
+        # candidates within 2 skins: a ball moves < skin from here before the next full
+        # rebuild (< skin/2 from pos_ref, twice), a wall < skin/2 before the next wall rebuild
+        bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball = kn.prepare_walls(
+            m.wkind, m.wpoint_m, m.wdir, m.wradius_m, m.wextent_m, m.wmass_kg, m.wactive,
+            m.pos_m, m.radius_m, m.mass_kg, m.wshear_N, 2.0 * self.skin_m, p.emod_Pa,
+            p.ks_over_kn, p.dp_nratio, p.dp_sratio, p.kn_const_N_m, p.ks_const_N_m,
+            p.gamma_n_per_s)
+        self._k.update(bw_ptr=bw_ptr, bw_w=bw_w, wk=wk, wc_ptr=wc_ptr, wc_idx=wc_idx,
+                       wc_ball=wc_ball, wall_key=tuple(a.copy() for a in self._wall_key()),
+                       wpoint_ref=m.wpoint_m.copy(), wshear=m.wshear_N)
+        self.n_wall_rebuilds += 1
+
+    def _check_prepared(self):
+        """Redo the per-rebuild data of the kernels when the model (radii, masses, pair
+        list, walls) or the contact parameters were changed from outside since."""
+        m = self.model
+        if m.pos_ref_m.shape[0] != m.n_balls or not np.isfinite(m.pos_ref_m).all():
+            self.rebuild()                 # contacts were invalidated (balls added/removed)
+            return
+        k = self._k
+        if (k is None or k["pair_i"] is not m.pair_i or k["pair_key"] != self._pair_key()
+                or not np.array_equal(k["radius"], m.radius_m)
+                or not np.array_equal(k["mass"], m.mass_kg)
+                or not np.array_equal(k["inertia"], m.inertia_kg_m2)):
+            self._prepare()
+            return
+        if (k["wshear"] is not m.wshear_N
+                or not all(a.shape == b.shape and np.array_equal(a, b)
+                           for a, b in zip(k["wall_key"], self._wall_key()))
+                or (m.n_walls and np.max(np.sum((m.wpoint_m - k["wpoint_ref"]) ** 2, axis=1))
+                    > (0.5 * self.skin_m) ** 2)):
+            self._prepare_walls()
 
     def update_timestep(self):
         if self.fixed_dt is not None:
@@ -164,8 +250,38 @@ class Simulation:
 
     # ---------------------------------------------------------------- stepping
     def _advance(self, n):
+        """Up to n cycles in the kernels; returns (cycles done, kernels.NEED_*)."""
+        self._check_prepared()
+        m, p, k = self.model, self.params, self._k
+        if self.fmag.shape[0] != m.n_balls:
+            self.fmag = np.zeros(m.n_balls)
+        args = (
+            n, m.pos_m, m.vel_m_s, m.angvel_rad_s, m.force_N, m.torque_N_m, self.fmag,
+            m.radius_m, m.mass_kg, m.fixed, m.body, m.offset_body_m,
+            m.bpos_m, m.bvel_m_s, m.bquat, m.bangmom_kg_m2_s, m.bmass_kg, m.binertia_kg_m2,
+            m.wkind, m.wpoint_m, m.wdir, m.wradius_m, m.wextent_m, m.wvel_m_s, m.wmass_kg,
+            m.wactive, m.wfric, m.wforce_N, m.wshear_N,
+            k["pi"], k["pj"], m.pair_shear_N, m.pair_fn_N, m.pair_bonded, m.pos_ref_m,
+            k["wpoint_ref"], (0.5 * self.skin_m) ** 2, k["lp"], k["iptr"], k["inv"],
+            k["nseg"], k["alist"], k["ilist"], k["nl"], k["bw_ptr"], k["bw_w"], k["wk"],
+            k["wc_ptr"], k["wc_idx"], k["wc_ball"], k["bs"], k["acc"], k["lbuf"], k["nwbuf"],
+            k["gbuf"],
+            float(p.fric), int(p.dp_mode),
+            float(p.cb_tenf_N), float(p.cb_shearf_N), bool(p.shear_limited), self.gravity,
+            float(self.local_damping), float(self.dt_s), float(self.max_overlap_fraction),
+            self.energy, self.err)
+        threads = max(1, int(self.threads))
+        if threads > 1:
+            # the balls are cut into `threads` ranges whatever numba's thread count (the
+            # bits do not depend on either); numba cannot run more than NUMBA_NUM_THREADS
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            return kn.advance_parallel(threads, *args)
+        return kn.advance_serial(*args)
+
+    def _advance_reference(self, n):
+        """Up to n cycles of the plain reference loop ``advance`` (for tests)."""
         m, p = self.model, self.params
-        return advance(
+        done, need = advance(
             n, m.pos_m, m.vel_m_s, m.angvel_rad_s, m.force_N, m.torque_N_m, self.fmag,
             m.radius_m, m.mass_kg, m.inertia_kg_m2, m.fixed, m.body, m.offset_body_m,
             m.bpos_m, m.bvel_m_s, m.bquat, m.bangmom_kg_m2_s, m.bmass_kg, m.binertia_kg_m2,
@@ -177,21 +293,29 @@ class Simulation:
             p.cb_shearf_N, p.shear_limited, p.kn_const_N_m, p.ks_const_N_m, p.gamma_n_per_s,
             self.gravity, self.local_damping, self.dt_s,
             self.max_overlap_fraction, self.energy, self.err)
+        return done, kn.NEED_REBUILD if need else kn.NEED_NONE
 
-    def cycle(self, n):
-        """Run exactly n cycles (rebuilding neighbours as needed)."""
+    def cycle(self, n, reference=False):
+        """Run exactly n cycles (rebuilding neighbours as needed).
+
+        reference: run the plain reference loop ``advance`` instead of the fast kernels
+        (the same trajectory; for tests and debugging).
+        """
         m = self.model
+        step = self._advance_reference if reference else self._advance
         left = int(n)
         while left > 0:
-            done, need = self._advance(left)
+            done, need = step(left)
             # time and step advance by the cycles actually done, also on a blow-up
             m.step += int(done)
             m.time_s += done * self.dt_s
             if self.err[0] != 0:
                 self._raise_blowup()
             left -= int(done)
-            if need:
+            if need == kn.NEED_REBUILD:
                 self.rebuild()
+            elif need == kn.NEED_WALLS:
+                self._prepare_walls()
         self.energy[en.E_KINETIC] = self.kinetic_energy()
 
     def _raise_blowup(self):

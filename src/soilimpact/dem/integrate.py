@@ -122,6 +122,8 @@ def stiffness_timestep(pair_i, pair_j, pos, radius, mass, inertia, body, fixed, 
     nb = bmass.shape[0]
     bk = np.zeros(nb)
     br = np.zeros(nb)
+    bw = np.zeros(nb)          # one wall contact's worth per clump (its stiffest pebble)
+    bwr = np.zeros(nb)
     dt = np.inf
     for i in range(n):
         knw, ksw = ball_wall_stiffness(radius[i], emod, ks_over_kn, kn_const, ks_const)
@@ -132,6 +134,8 @@ def stiffness_timestep(pair_i, pair_j, pos, radius, mass, inertia, body, fixed, 
                     + (pos[i, 2] - bpos[b, 2]) ** 2) + radius[i] ** 2
             bk[b] += kt[i]
             br[b] += kt[i] * arm2
+            bw[b] = max(bw[b], kw)
+            bwr[b] = max(bwr[b], kw * arm2)
             continue
         if fixed[i]:
             continue
@@ -140,9 +144,11 @@ def stiffness_timestep(pair_i, pair_j, pos, radius, mass, inertia, body, fixed, 
         krot = kr[i] + ksw * fs_ * radius[i] ** 2
         dt = min(dt, math.sqrt(mass[i] / k), math.sqrt(inertia[i] / krot))
     for b in range(nb):
-        if bk[b] > 0.0:
-            dt = min(dt, math.sqrt(bmass[b] / bk[b]))
+        # as for balls, one wall contact's worth on top: a clump touching only walls (or
+        # nothing) would otherwise get an unbounded step
+        if bk[b] + bw[b] > 0.0:
+            dt = min(dt, math.sqrt(bmass[b] / (bk[b] + bw[b])))
             imin = min(binertia[b, 0], binertia[b, 1], binertia[b, 2])
-            if imin > 0.0 and br[b] > 0.0:
-                dt = min(dt, math.sqrt(imin / br[b]))
+            if imin > 0.0 and br[b] + bwr[b] > 0.0:
+                dt = min(dt, math.sqrt(imin / (br[b] + bwr[b])))
     return dt

@@ -1,0 +1,160 @@
+#!/usr/bin/env python3
+"""Benchmark workloads W1 and W2: our engine against LAMMPS, in the same run.
+
+    python benchmarks/run_w.py [--reps 3] [--w1-steps 20000] [--w2-steps 5000]
+                               [--threads 1,2] [--only W1] [--json out.json]
+
+For each workload (see shared/bench/README.md beside the repository) it runs, interleaved so both codes
+see the same machine noise, ``--reps`` times: our engine (``python -m soilimpact.bench``,
+one thread, then each further thread count) and LAMMPS (``lmp`` with ``lammps_w.in``, one
+process). It prints the medians in particle-steps per second and the ratios:
+ours/LAMMPS per workload, ours T threads / ours 1 thread, and the change of the time per
+particle-step from W1 to W2 (ours and LAMMPS's). Without ``lmp`` on the PATH the LAMMPS
+runs are skipped with a message, and our numbers are still reported.
+"""
+import argparse
+import json
+import os
+import re
+import shutil
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+BENCH = os.environ.get("SOILIMPACT_BENCH_DIR", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "bench"))
+WORKLOADS = {
+    "W1": {"packing": "w1_packing.txt", "box_m": 0.02, "steps": 20000},
+    "W2": {"packing": "w2_packing.txt", "box_m": 0.06, "steps": 5000},
+}
+
+
+def run_ours(packing, box_m, steps, threads):
+    env = dict(os.environ)
+    src = os.path.join(ROOT, "src")
+    env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    cmd = [sys.executable, "-m", "soilimpact.bench", "--packing", packing, "--steps",
+           str(steps), "--threads", str(threads), "--box-m", str(box_m)]
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def lammps_data(packing, box_m, workdir):
+    dst = os.path.join(workdir, os.path.basename(packing) + ".data")
+    if not os.path.exists(dst):
+        subprocess.run([sys.executable, os.path.join(BENCH, "packing_to_lammps.py"), packing,
+                        dst, str(box_m)], check=True, capture_output=True)
+    return dst
+
+
+def run_lammps(lmp, data, box_m, steps, workdir, n_balls):
+    log = os.path.join(workdir, "lammps.log")
+    subprocess.run([lmp, "-var", "data", data, "-var", "L", str(box_m), "-var", "steps",
+                    str(steps), "-in", os.path.join(BENCH, "lammps_w.in"), "-log", log],
+                   check=True, capture_output=True, cwd=workdir)
+    text = open(log).read()
+    m = re.search(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms",
+                  text)
+    if not m:
+        raise RuntimeError(f"no 'Loop time' line in {log}")
+    wall, n = float(m.group(1)), int(m.group(4))
+    cn = re.findall(r"^\s*\d+\s+\d+\s+\S+\s+([0-9.eE+-]+)\s*$", text, re.M)
+    return {"particle_steps_per_s": n * steps / wall, "wall_s": wall, "n_balls": n,
+            "steps": steps, "mean_coordination": float(cn[-1]) if cn else None}
+
+
+def median(xs):
+    return statistics.median(xs) if xs else None
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")     # subprocess.run then kills its child
+
+
+def main(argv=None):
+    signal.signal(signal.SIGTERM, _terminate)
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--w1-steps", type=int, default=WORKLOADS["W1"]["steps"])
+    ap.add_argument("--w2-steps", type=int, default=WORKLOADS["W2"]["steps"])
+    ap.add_argument("--threads", default="1,2", help="our thread counts, 1 first")
+    ap.add_argument("--only", choices=sorted(WORKLOADS), action="append")
+    ap.add_argument("--no-lammps", action="store_true")
+    ap.add_argument("--json", help="write all runs and medians here")
+    a = ap.parse_args(argv)
+    threads = [int(t) for t in a.threads.split(",")]
+    if threads[0] != 1:
+        threads = [1] + [t for t in threads if t != 1]
+    lmp = None if a.no_lammps else shutil.which("lmp")
+    if lmp is None and not a.no_lammps:
+        print("LAMMPS: 'lmp' not found on PATH (Debian: apt-get install lammps); "
+              "skipping the LAMMPS runs and ratios.", flush=True)
+    steps = {"W1": a.w1_steps, "W2": a.w2_steps}
+    names = a.only or sorted(WORKLOADS)
+    res = {}
+    with tempfile.TemporaryDirectory(prefix="run_w_") as work:
+        for name in names:
+            w = WORKLOADS[name]
+            packing = os.path.join(BENCH, w["packing"])
+            runs = {f"ours_{t}t": [] for t in threads}
+            if lmp:
+                runs["lammps"] = []
+                data = lammps_data(packing, w["box_m"], work)
+            for rep in range(a.reps):
+                for t in threads:
+                    r = run_ours(packing, w["box_m"], steps[name], t)
+                    runs[f"ours_{t}t"].append(r)
+                    print(f"{name} rep {rep + 1}: ours {t} thread(s) "
+                          f"{r['particle_steps_per_s']:.3e} particle-steps/s "
+                          f"(wall {r['wall_s']:.2f} s, compile {r['compile_s']:.1f} s, "
+                          f"coordination {r['mean_coordination']:.2f})", flush=True)
+                if lmp:
+                    r = run_lammps(lmp, data, w["box_m"], steps[name], work, None)
+                    runs["lammps"].append(r)
+                    print(f"{name} rep {rep + 1}: LAMMPS {r['particle_steps_per_s']:.3e} "
+                          f"particle-steps/s (wall {r['wall_s']:.2f} s, coordination "
+                          f"{r['mean_coordination']})", flush=True)
+            med = {k: median([r["particle_steps_per_s"] for r in v]) for k, v in runs.items()}
+            res[name] = {"runs": runs, "median_particle_steps_per_s": med,
+                         "n_balls": runs["ours_1t"][0]["n_balls"], "steps": steps[name]}
+    # ---- summary
+    print()
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    print(f"medians of {a.reps} runs, particle-steps/s (machine: {os.cpu_count()} CPUs"
+          + (f", load average at the end {load[0]:.2f} {load[1]:.2f} {load[2]:.2f})"
+             if load else ")"))
+    summary = {}
+    for name in names:
+        med = res[name]["median_particle_steps_per_s"]
+        line = [f"{name} ({res[name]['n_balls']} balls, {res[name]['steps']} steps):"]
+        for t in threads:
+            line.append(f"ours {t}t {med[f'ours_{t}t']:.3e}")
+        if "lammps" in med:
+            line.append(f"LAMMPS {med['lammps']:.3e}")
+            summary[f"{name}_ours_over_lammps"] = med["ours_1t"] / med["lammps"]
+            line.append(f"ours/LAMMPS {summary[f'{name}_ours_over_lammps']:.2f}")
+        for t in threads[1:]:
+            summary[f"{name}_{t}t_over_1t"] = med[f"ours_{t}t"] / med["ours_1t"]
+            line.append(f"{t}t/1t {summary[f'{name}_{t}t_over_1t']:.2f}")
+        print("  " + ", ".join(line))
+    if "W1" in res and "W2" in res:
+        for who in ["ours_1t"] + (["lammps"] if lmp else []):
+            m1 = res["W1"]["median_particle_steps_per_s"][who]
+            m2 = res["W2"]["median_particle_steps_per_s"][who]
+            summary[f"W1_to_W2_time_per_particle_step_{who}"] = m1 / m2
+            print(f"  W1 -> W2 time per particle-step, {who}: x{m1 / m2:.3f} "
+                  f"({100 * (m1 / m2 - 1):+.1f} %)")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"workloads": res, "summary": summary, "reps": a.reps,
+                       "threads": threads, "cpus": os.cpu_count(), "loadavg_end": load},
+                      f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""Benchmark workloads W1/W2 (``shared/bench/README.md`` beside the repository) on our DEM engine.
+
+    python -m soilimpact.bench --packing w1_packing.txt --steps 20000 --threads 1 [--box-m 0.02]
+
+Prints ONE JSON line: ``particle_steps_per_s`` (= n_balls * steps / wall_s), ``n_balls``,
+``steps``, ``threads``, ``wall_s`` (the timed loop only), ``compile_s`` (numba compilation and
+set-up: a short warm-up run on a copy of the model, excluded from ``wall_s``),
+``mean_coordination`` (ball-ball contacts per ball at the end, as LAMMPS's
+``contact/atom`` averaged), plus ``n_pairs`` (Verlet pairs), ``n_rebuilds``, ``setup_s``,
+``numba_threads`` and ``threading_layer``. ``--threads T`` runs the engine's
+deterministic T-range decomposition (``Simulation(threads=T)``, numba threads), whose
+results are bit-identical to one thread's.
+
+The workload's law, as set here: constant kn = ks = 1.8e5 N/m for ball-ball and ball-wall
+contacts, normal dashpot c_n = m_c * gamma_n with gamma_n = 5.93e4 1/s (``dp_nratio`` =
+``dp_sratio`` = 0, so the engine's ``2 beta sqrt(m_c k)`` part is zero and c_n is LAMMPS's
+``meff * gamma_n``), no tangential dashpot, Coulomb friction 0.5 with tangential spring
+history for ball-ball contacts and for the floor (z = 0) and the four side walls (x = 0,
+x = L, y = 0, y = L), no lid; gravity 9.81 m/s^2 down; density 2571 kg/m^3; dt = 1e-6 s
+fixed; Verlet skin 0.2 mm. Shear histories are carried across neighbour rebuilds.
+
+Remaining differences from LAMMPS ``gran/hooke/history`` + ``wall/gran hooke/history``
+(``lammps_w.in``), all of them in the engine's PFC-style law (``dem/contact.py``), which
+the benchmark does not change:
+
+- Friction cap: ours is |Fs| <= mu * kn * overlap (the linear normal force, PFC);
+  LAMMPS caps with the total normal force including the dashpot,
+  |Fs| <= mu * |kn * overlap - m_eff * gamma_n * v_n|.
+- Shear history: ours stores the shear force, first rotated into the current tangent plane
+  with its magnitude kept, then incremented by -ks * v_t * dt; LAMMPS stores the shear
+  displacement, increments it by v_t * dt, then projects it onto the tangent plane (no
+  rescaling). With constant ks the two differ only at second order in the rotation.
+- Lever arm: ours is R - overlap/2 (centre to contact point) for the contact velocity and
+  the torque; LAMMPS uses the full radius R.
+- Time integration: ours is PFC's leapfrog (velocities at half steps); LAMMPS ``nve/sphere``
+  is velocity Verlet. Same dt, both second order.
+
+Neither difference changes the amount of work per contact, which is what is compared.
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+KN_N_M = 1.8e5
+GAMMA_N_PER_S = 5.93e4
+FRIC = 0.5
+DENSITY_KG_M3 = 2571.0
+DT_S = 1e-6
+SKIN_M = 2e-4
+
+
+def load_packing(path, n_max=None):
+    p = np.loadtxt(path, comments="#", ndmin=2)
+    if n_max is not None:
+        p = p[:n_max]
+    return p[:, :3].copy(), p[:, 3].copy()
+
+
+def workload_params():
+    from soilimpact.dem import ContactParams
+    return ContactParams(emod_Pa=0.0, ks_over_kn=1.0, fric=FRIC, dp_nratio=0.0, dp_sratio=0.0,
+                         dp_mode=0, kn_const_N_m=KN_N_M, ks_const_N_m=KN_N_M,
+                         gamma_n_per_s=GAMMA_N_PER_S)
+
+
+def workload_model(pos_m, radius_m, box_m):
+    from soilimpact.dem import Model
+    m = Model()
+    m.add_balls(pos_m, radius_m, density_kg_m3=DENSITY_KG_M3)
+    L = float(box_m)
+    m.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), fric=FRIC)      # floor
+    m.add_plane((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), fric=FRIC)      # x = 0
+    m.add_plane((L, 0.0, 0.0), (-1.0, 0.0, 0.0), fric=FRIC)       # x = L
+    m.add_plane((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), fric=FRIC)      # y = 0
+    m.add_plane((0.0, L, 0.0), (0.0, -1.0, 0.0), fric=FRIC)       # y = L
+    return m
+
+
+def workload_simulation(model, threads=1):
+    from soilimpact.dem import Simulation
+    return Simulation(model, workload_params(), gravity_m_s2=(0.0, 0.0, -9.81), dt_s=DT_S,
+                      skin_m=SKIN_M, threads=threads)
+
+
+def run_benchmark(packing, steps, threads=1, box_m=0.02, n_max=None, warmup_steps=20):
+    """Run the workload; returns the result dict (see the module docstring)."""
+    import numba
+    threads = int(threads)
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    t0 = time.perf_counter()
+    pos, rad = load_packing(packing, n_max)
+    # warm-up (compilation) on a copy, so the timed run starts from the packing itself
+    warm = workload_simulation(workload_model(pos, rad, box_m), threads)
+    warm.cycle(warmup_steps)
+    t1 = time.perf_counter()
+    sim = workload_simulation(workload_model(pos, rad, box_m), threads)
+    t2 = time.perf_counter()
+    sim.cycle(int(steps))
+    t3 = time.perf_counter()
+    wall = t3 - t2
+    per_ball, _ = sim.contact_count()
+    n = sim.model.n_balls
+    return {
+        "particle_steps_per_s": n * int(steps) / wall,
+        "n_balls": int(n),
+        "steps": int(steps),
+        "threads": threads,
+        "wall_s": wall,
+        "compile_s": t1 - t0,
+        "setup_s": t2 - t1,
+        "mean_coordination": float(per_ball.mean()) if n else 0.0,
+        "n_pairs": int(sim.model.pair_i.shape[0]),
+        "n_rebuilds": int(sim.n_rebuilds),
+        "packing": os.path.basename(str(packing)),
+        "numba_threads": int(numba.get_num_threads()),
+        "threading_layer": _threading_layer(threads),
+    }
+
+
+def _threading_layer(threads):
+    if threads <= 1:
+        return "none"
+    try:
+        import numba
+        return numba.threading_layer()
+    except ValueError:
+        return "unknown"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m soilimpact.bench", description=__doc__.split("\n")[0])
+    ap.add_argument("--packing", required=True, help="x y z r table (metres)")
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--box-m", type=float, default=0.02, help="side of the square box (m)")
+    ap.add_argument("--n-max", type=int, default=None, help="use only the first N balls")
+    ap.add_argument("--warmup-steps", type=int, default=20)
+    a = ap.parse_args(argv)
+    res = run_benchmark(a.packing, a.steps, a.threads, a.box_m, a.n_max, a.warmup_steps)
+    sys.stdout.write(json.dumps(res) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1288 @@
+"""The production DEM cycle: the law and the force sums of ``engine.advance`` (the plain
+reference loop over ``forces.pair_forces``, ``forces.wall_forces`` and
+``integrate.integrate_balls``), made fast. Same trajectories, bit for bit.
+
+Per neighbour rebuild (``prepare_pairs``, ``prepare_walls``): int32 copies of the pair
+indices, first-index offsets, 1/m and 1/I, and per-wall candidate lists (the balls within
+reach of each active wall; the others cannot touch it before the next wall rebuild, are
+not visited, and have the zero wall shear history the reference would give them).
+
+Per call: the balls' state is packed row by row (``bs``: position, velocity, spin,
+radius, mass, 1/m, 1/I; two cache lines) and is the working state until the end of the
+call, when it is written back to the model arrays; the force/torque/|F| per ball and the
+linear normal force per pair, which nothing reads during a call, are stored in the last
+cycle of a call only (``final``); the strain energy is evaluated once, after it.
+
+Per cycle, one sweep over the balls in index order, block by block (``range_step``):
+
+- the pairs are visited through two sorted lists per block of balls, those in contact at
+  the last cycle and the others (``classify``; a pair moves between them, in place, when
+  it touches or separates): a loop over all pairs would mispredict the "in contact?"
+  branch for about a third of them, which costs more than a contact. The others are only
+  tested for a new contact;
+- the contacts are processed in batches of ``KB``: geometry gathered into a buffer, the
+  law vectorized over the batch (``linear_unbonded``, the branch-free form of
+  ``contact.linear_cbond`` for unbonded contacts, same bits; bonded contacts and
+  degenerate lanes are redone by ``linear_cbond`` itself), then the forces scattered in
+  ascending pair index;
+- as soon as the sweep has passed all pairs of a ball (its terms as second ball j all come
+  from lower pair indices), its wall contacts and its law of motion follow, while its
+  data is still in cache; the rows ahead of the sweep are prefetched.
+
+Indices into the hot arrays are unsigned (int32 pair indices, np.uint64 loop positions):
+numba emits negative-index wraparound code for every signed index, about 10 % of a cycle.
+
+Determinism. Every ball's force, torque and |F| are summed from 0.0 over its pairs in
+ascending pair index, then over its walls in wall order: the order of the reference
+loop's scatter. Energies are summed per block of ``BALL_BLOCK`` balls (the pairs of the
+balls of a block as first index, the walls and the motion of the balls of the block),
+then over blocks in order. None of this depends on the thread count:
+
+- ``advance_serial``: one thread sweeps all balls (``range_step`` over [0, N)).
+- ``advance_parallel``: the balls are cut into T ranges of whole blocks; thread t owns the
+  pairs whose first ball i is in its range, and its balls. A pair whose second ball j lies
+  in a later range ("cross" pair) is computed first, serially, in ascending index, its
+  contribution to j scattered then (it precedes every other term of j's sum, as its pair
+  index is below all of j's own pairs) and kept for i. Then each thread, without
+  touching any ball outside its range, runs ``range_step`` over its range: the very same
+  code and summation order as the serial sweep. One parallel region per cycle.
+
+So any thread count gives the same bits (tests/test_bench.py), and the same trajectory as
+the reference loop; only the energy sums are associated differently (per block).
+"""
+import math
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, prange, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from .clump import integrate_bodies
+from .contact import (ball_ball_stiffness, ball_wall_stiffness, dashpot_coefficients,
+                      linear_cbond)
+from .forces import ERR_NONFINITE, ERR_OVERLAP
+from .integrate import integrate_walls
+from .walls import wall_contact, wall_in_reach
+
+BALL_BLOCK = 128        # balls per energy block (and granule of the threads' ranges)
+NX = 13                 # per cross pair: fx fy fz, n x F, ai, aj, |F|, dash, slip, bond, on
+
+# packed ball row, the working state of the balls during a call: x y z, v, w, r, m, 1/m,
+# 1/I, mode (0 free, 1 fixed, 2 pebble); 16 doubles, two cache lines
+BS_X, BS_V, BS_W, BS_R, BS_M, BS_IM, BS_II, BS_MODE = 0, 3, 6, 9, 10, 11, 12, 13
+NBS = 16
+
+NEED_NONE = 0
+NEED_REBUILD = 1        # some ball moved more than skin/2: full neighbour rebuild
+NEED_WALLS = 2          # some wall moved more than skin/2: wall candidates only
+
+
+PF_AHEAD = 320          # balls ahead of the sweep whose rows are prefetched (a block
+                        # of BALL_BLOCK plus the reach of the second balls j)
+
+
+@intrinsic
+def prefetch(typingctx, arr, row, col):
+    """A hint to fetch the cache line of arr[row, col] (C-contiguous 2-D array); it never
+    faults, so a row past the end is harmless."""
+    if not (isinstance(arr, types.Array) and arr.ndim == 2 and arr.layout == "C"
+            and isinstance(row, types.Integer) and isinstance(col, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        shape = cgutils.unpack_tuple(builder, ary.shape)
+        i64 = ir.IntType(64)
+        r = builder.sext(args[1], i64) if args[1].type.width < 64 else args[1]
+        c = builder.sext(args[2], i64) if args[2].type.width < 64 else args[2]
+        idx = builder.add(builder.mul(r, shape[1]), c)
+        ptr = builder.gep(ary.data, [idx])
+        i8p = ir.PointerType(ir.IntType(8))
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, ir.IntType(32), ir.IntType(32),
+                                                ir.IntType(32)])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+        i32 = ir.IntType(32)
+        builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3),
+                          ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+
+    return types.void(arr, row, col), codegen
+
+
+# ---------------------------------------------------------------- set-up (per rebuild)
+@njit(cache=True)
+def prepare_pairs(pair_i, pair_j, mass, inertia, n_balls, pi, pj, iptr, inv):
+    """Fill pi, pj (int32 copies of the pair indices), iptr (N+1: the pairs of first index
+    b are iptr[b]:iptr[b+1]) and inv (N, 2) = 1/m, 1/I. Returns False when the pairs are
+    not sorted by (i, j) with i < j < N. (The caller allocates: numpy's large arrays get
+    transparent huge pages, numba's do not.)
+    """
+    npair = pair_i.shape[0]
+    iptr[:] = 0
+    ok = n_balls < 2 ** 31
+    for p in range(npair):
+        i = pair_i[p]
+        j = pair_j[p]
+        if i >= j or i < 0 or j >= n_balls:
+            ok = False
+            break
+        if p > 0 and (pair_i[p - 1] > i or (pair_i[p - 1] == i and pair_j[p - 1] >= j)):
+            ok = False
+            break
+        pi[p] = i
+        pj[p] = j
+        iptr[i + 1] += 1
+    for b in range(n_balls):
+        iptr[b + 1] += iptr[b]
+    for b in range(n_balls):                # (pebbles have no inertia of their own)
+        inv[b, 0] = 1.0 / mass[b] if mass[b] != 0.0 else np.inf
+        inv[b, 1] = 1.0 / inertia[b] if inertia[b] != 0.0 else np.inf
+    return ok
+
+
+@njit(cache=True, inline="always")
+def pair_constants(ri, rj, mi, mj, lp):
+    """kn, ks, cn, cs of a ball pair, by the expressions of forces.pair_forces.
+    lp = (emod, ks_over_kn, kn_const, ks_const, beta_n, beta_s, gamma_n)."""
+    kn, ks = ball_ball_stiffness(ri, rj, lp[0], lp[1], lp[2], lp[3])
+    mc = mi * mj / (mi + mj)
+    cn, cs = dashpot_coefficients(mc, kn, ks, lp[4], lp[5], lp[6])
+    return kn, ks, cn, cs
+
+
+@njit(cache=True)
+def pack_balls(pos, vel, angvel, radius, mass, inv, fixed, body, bs):
+    """The balls' packed rows from the model arrays (start of a call)."""
+    for b in range(pos.shape[0]):
+        for k in range(3):
+            bs[b, BS_X + k] = pos[b, k]
+            bs[b, BS_V + k] = vel[b, k]
+            bs[b, BS_W + k] = angvel[b, k]
+        bs[b, BS_R] = radius[b]
+        bs[b, BS_M] = mass[b]
+        bs[b, BS_IM] = inv[b, 0]
+        bs[b, BS_II] = inv[b, 1]
+        bs[b, BS_MODE] = 2.0 if body[b] >= 0 else (1.0 if fixed[b] else 0.0)
+
+
+@njit(cache=True)
+def unpack_balls(bs, pos, vel, angvel):
+    """Positions, velocities and spins back into the model arrays (end of a call)."""
+    for b in range(pos.shape[0]):
+        for k in range(3):
+            pos[b, k] = bs[b, BS_X + k]
+            vel[b, k] = bs[b, BS_V + k]
+            angvel[b, k] = bs[b, BS_W + k]
+
+
+@njit(cache=True)
+def prepare_walls(wkind, wpoint, wdir, wradius, wextent, wmass, wactive, pos, radius, mass,
+                  wshear, reach, emod, ks_over_kn, beta_n, beta_s, kn_const, ks_const, gamma_n):
+    """Ball-wall candidates within ``reach`` (gap < reach) of the active walls.
+
+    Returns (bw_ptr (N+1), bw_w (C): the candidate walls of ball b, ascending, are
+    bw_w[bw_ptr[b]:bw_ptr[b+1]]; wk (C, 4) = kn, ks, cn, cs; wc_ptr (W+1), wc_idx (C): the
+    candidates of wall w in ascending ball order; wc_ball (C)). The shear history of every
+    other (ball, active wall) is set to zero.
+    """
+    n = pos.shape[0]
+    nw = wkind.shape[0]
+    bw_ptr = np.zeros(n + 1, np.int64)
+    for sweep in range(2):
+        if sweep == 1:
+            for b in range(n):
+                bw_ptr[b + 1] += bw_ptr[b]
+            ncand = bw_ptr[n]
+            bw_w = np.empty(ncand, np.uint32)
+            wc_ball = np.empty(ncand, np.uint32)
+            wk = np.empty((ncand, 4))
+            wcount = np.zeros(nw + 1, np.int64)
+        for b in range(n):
+            c = bw_ptr[b]
+            for w in range(nw):
+                if not wactive[w]:
+                    continue
+                inside = wall_in_reach(wkind[w], wpoint[w, 0], wpoint[w, 1], wpoint[w, 2],
+                                       wdir[w, 0], wdir[w, 1], wdir[w, 2], wradius[w],
+                                       wextent[w, 0], wextent[w, 1], pos[b, 0], pos[b, 1],
+                                       pos[b, 2], radius[b], reach)
+                if not inside:
+                    if sweep == 1:
+                        wshear[b, w, 0] = 0.0
+                        wshear[b, w, 1] = 0.0
+                        wshear[b, w, 2] = 0.0
+                    continue
+                if sweep == 0:
+                    bw_ptr[b + 1] += 1
+                else:
+                    bw_w[c] = w
+                    wc_ball[c] = b
+                    kn, ks = ball_wall_stiffness(radius[b], emod, ks_over_kn, kn_const,
+                                                 ks_const)
+                    mc = mass[b] if wmass[w] <= 0.0 else mass[b] * wmass[w] / (mass[b]
+                                                                               + wmass[w])
+                    cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
+                    wk[c, 0] = kn
+                    wk[c, 1] = ks
+                    wk[c, 2] = cn
+                    wk[c, 3] = cs
+                    wcount[w + 1] += 1
+                    c += 1
+    wc_ptr = np.zeros(nw + 1, np.int64)
+    for w in range(nw):
+        wc_ptr[w + 1] = wc_ptr[w] + wcount[w + 1]
+    wc_idx = np.empty(ncand, np.int64)
+    fill = wc_ptr[:nw].copy()
+    for c in range(ncand):                 # ascending c = ascending ball
+        w = bw_w[c]
+        wc_idx[fill[w]] = c
+        fill[w] += 1
+    return bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball
+
+
+@njit(cache=True)
+def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist, nseg):
+    """Sort the pairs into touching-or-bonded (``alist``) and apart (``ilist``) at the
+    current positions, per block of balls: the pairs of block k (first ball in it) occupy
+    [s0, s1) = [iptr[k * BALL_BLOCK], iptr[(k + 1) * BALL_BLOCK]) of both arrays, the
+    first nseg[k, 0] of alist's segment and the first nseg[k, 1] of ilist's, ascending.
+    The history of a pair apart is forgotten, as the reference does."""
+    nb = bs.shape[0]
+    for blk in range(nseg.shape[0]):
+        s0 = iptr[blk * BALL_BLOCK]
+        s1 = iptr[min(nb, (blk + 1) * BALL_BLOCK)]
+        na = 0
+        ni = 0
+        for p in range(s0, s1):
+            i = pair_i[p]
+            j = pair_j[p]
+            dx = bs[j, 0] - bs[i, 0]
+            dy = bs[j, 1] - bs[i, 1]
+            dz = bs[j, 2] - bs[i, 2]
+            rsum = bs[i, BS_R] + bs[j, BS_R]
+            if pair_bonded[p] != 0 or dx * dx + dy * dy + dz * dz < rsum * rsum:
+                alist[s0 + na] = np.uint32(p)
+                na += 1
+            else:
+                ilist[s0 + ni] = np.uint32(p)
+                ni += 1
+                pair_shear[p, 0] = 0.0
+                pair_shear[p, 1] = 0.0
+                pair_shear[p, 2] = 0.0
+                pair_fn[p] = 0.0
+        nseg[blk, 0] = na
+        nseg[blk, 1] = ni
+
+
+@njit(cache=True)
+def thread_bounds(iptr, bw_ptr, n_balls, nthreads):
+    """Ball ranges of whole blocks, about equal in work: pairs (as first ball), balls and
+    wall candidates, weighted by their measured costs (2 : 1 : 3)."""
+    nbb = (n_balls + BALL_BLOCK - 1) // BALL_BLOCK
+    t_eff = max(1, min(nthreads, nbb))
+    bounds = np.zeros(t_eff + 1, np.int64)
+    total = 2 * iptr[n_balls] + n_balls + 3 * bw_ptr[n_balls]
+    t = 1
+    for blk in range(1, nbb):
+        b = blk * BALL_BLOCK
+        if t < t_eff and 2 * iptr[b] + b + 3 * bw_ptr[b] >= t * total / t_eff:
+            bounds[t] = b
+            t += 1
+    while t <= t_eff:
+        bounds[t] = n_balls
+        t += 1
+    return bounds
+
+
+@njit(cache=True)
+def cross_pairs(pair_i, pair_j, bounds):
+    """Pairs whose second ball lies beyond the range of their first ball, ascending."""
+    npair = pair_i.shape[0]
+    flag = np.zeros(npair, np.uint8)
+    t = 0
+    n = 0
+    for p in range(npair):
+        i = pair_i[p]
+        while i >= bounds[t + 1]:
+            t += 1
+        if pair_j[p] >= bounds[t + 1]:
+            flag[p] = 1
+            n += 1
+    out = np.empty(n, np.int64)
+    n = 0
+    for p in range(npair):
+        if flag[p]:
+            out[n] = p
+            n += 1
+    return out
+
+
+# ---------------------------------------------------------------- the law, in batches
+# A batch buffer holds KB contacts: field f of contact k at buf[f * KS + k] (one array, so
+# that LLVM sees no possible aliasing and vectorizes the loops over a batch).
+KB = 32
+KS = KB + 8             # row stride: rows 4 KiB apart would alias in the L1 cache
+# law inputs
+F_NX, F_NY, F_NZ, F_OV, F_VX, F_VY, F_VZ, F_SX, F_SY, F_SZ = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+F_KN, F_KS, F_CN, F_CS, F_FR, F_AI, F_AJ = 10, 11, 12, 13, 14, 15, 16
+# law outputs
+O_FX, O_FY, O_FZ, O_CX, O_CY, O_CZ = 17, 18, 19, 20, 21, 22
+O_SX, O_SY, O_SZ, O_FN, O_DASH, O_SLIP, O_BOND, O_FLAG = 23, 24, 25, 26, 27, 28, 29, 30
+# radii and masses of the two balls (pairs: the law's constants are formed from them)
+R_RI, R_RJ, R_MI, R_MJ = 31, 32, 33, 34
+NF = 35
+FLAG_FALLBACK = 1.0     # not an unbonded contact with kn * overlap > 0: the full law
+
+
+@njit(cache=True, inline="always")
+def linear_unbonded(nx, ny, nz, overlap, vrx, vry, vrz, fsx, fsy, fsz, kn, ks, cn, cs, fric,
+                    dp_mode, dt):
+    """``contact.linear_cbond`` for an unbonded contact whose linear normal force
+    kn * overlap is > 0, written with selects instead of branches (so that a loop over
+    contacts vectorizes): the same operations on the same operands, so the same bits
+    (tests/test_bench.py checks it). Returns (fn, fs, f_dash_n, f_dash_s, d_slip)."""
+    vn = vrx * nx + vry * ny + vrz * nz
+    vtx = vrx - vn * nx
+    vty = vry - vn * ny
+    vtz = vrz - vn * nz
+    # rotate_shear
+    fsn = fsx * nx + fsy * ny + fsz * nz
+    px = fsx - fsn * nx
+    py = fsy - fsn * ny
+    pz = fsz - fsn * nz
+    old2 = fsx * fsx + fsy * fsy + fsz * fsz
+    new2 = px * px + py * py + pz * pz
+    rot = (new2 > 0.0) & (old2 > new2)
+    sc = math.sqrt(old2 / new2)
+    px = px * sc if rot else px
+    py = py * sc if rot else py
+    pz = pz * sc if rot else pz
+    fn = kn * overlap
+    tx = px - ks * vtx * dt
+    ty = py - ks * vty * dt
+    tz = pz - ks * vtz * dt
+    t_abs = math.sqrt(tx * tx + ty * ty + tz * tz)
+    limit = fric * fn
+    slide = t_abs > limit
+    s = limit / t_abs
+    gx = tx * s if slide else tx
+    gy = ty * s if slide else ty
+    gz = tz * s if slide else tz
+    d_slip = limit * (t_abs - limit) / ks if slide else 0.0
+    sliding = d_slip > 0.0
+    fdn = -cn * vn
+    fdn = -fn if ((dp_mode == 1) | (dp_mode == 3)) & (fn + fdn < 0.0) else fdn
+    nod = ((dp_mode == 2) | (dp_mode == 3)) & sliding
+    fdx = 0.0 if nod else -cs * vtx
+    fdy = 0.0 if nod else -cs * vty
+    fdz = 0.0 if nod else -cs * vtz
+    return fn, gx, gy, gz, fdn, fdx, fdy, fdz, d_slip
+
+
+@njit(cache=True, error_model="numpy")
+def law_batch(n, buf, dp_mode, dt):
+    """The law over the n contacts of a batch whose geometry is in the buffer (walls):
+    ``linear_unbonded``, the total force F on piece 2, n x F, the energy terms, and
+    O_FLAG = FLAG_FALLBACK where kn * overlap <= 0 (the caller redoes those lanes)."""
+    for k in range(n):
+        nx = buf[F_NX * KS + k]
+        ny = buf[F_NY * KS + k]
+        nz = buf[F_NZ * KS + k]
+        overlap = buf[F_OV * KS + k]
+        vrx = buf[F_VX * KS + k]
+        vry = buf[F_VY * KS + k]
+        vrz = buf[F_VZ * KS + k]
+        kn = buf[F_KN * KS + k]
+        fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip = linear_unbonded(
+            nx, ny, nz, overlap, vrx, vry, vrz, buf[F_SX * KS + k], buf[F_SY * KS + k],
+            buf[F_SZ * KS + k], kn, buf[F_KS * KS + k], buf[F_CN * KS + k],
+            buf[F_CS * KS + k], buf[F_FR * KS + k], dp_mode, dt)
+        fx = (fn + fdn) * nx + fsx + fdx
+        fy = (fn + fdn) * ny + fsy + fdy
+        fz = (fn + fdn) * nz + fsz + fdz
+        buf[O_FX * KS + k] = fx
+        buf[O_FY * KS + k] = fy
+        buf[O_FZ * KS + k] = fz
+        buf[O_CX * KS + k] = ny * fz - nz * fy           # n x F
+        buf[O_CY * KS + k] = nz * fx - nx * fz
+        buf[O_CZ * KS + k] = nx * fy - ny * fx
+        buf[O_SX * KS + k] = fsx
+        buf[O_SY * KS + k] = fsy
+        buf[O_SZ * KS + k] = fsz
+        buf[O_FN * KS + k] = fn
+        vn = vrx * nx + vry * ny + vrz * nz
+        buf[O_DASH * KS + k] = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+        buf[O_SLIP * KS + k] = d_slip
+        buf[O_BOND * KS + k] = 0.0
+        buf[O_FLAG * KS + k] = 0.0 if kn * overlap > 0.0 else FLAG_FALLBACK
+
+
+@njit(cache=True, error_model="numpy")
+def pair_law_batch(n, buf, fric, dp_mode, dt, lp):
+    """``law_batch`` for ball-ball contacts: their kn, ks, cn, cs first, from the radii and
+    masses (``pair_constants``), stored for the fallback lanes."""
+    emod = lp[0]
+    ks_over_kn = lp[1]
+    kn_const = lp[2]
+    ks_const = lp[3]
+    beta_n = lp[4]
+    beta_s = lp[5]
+    gamma_n = lp[6]
+    const = kn_const > 0.0
+    for k in range(n):
+        # contact.ball_ball_stiffness and dashpot_coefficients, as selects
+        ri = buf[R_RI * KS + k]
+        rj = buf[R_RJ * KS + k]
+        rbar = min(ri, rj)
+        kd = math.pi * rbar * rbar * emod / (ri + rj)
+        kn = kn_const if const else kd
+        ks = ks_const if const else kd * ks_over_kn
+        mi = buf[R_MI * KS + k]
+        mj = buf[R_MJ * KS + k]
+        mc = mi * mj / (mi + mj)
+        cn = 2.0 * beta_n * math.sqrt(mc * kn) + mc * gamma_n
+        cs = 2.0 * beta_s * math.sqrt(mc * ks)
+        buf[F_KN * KS + k] = kn
+        buf[F_KS * KS + k] = ks
+        buf[F_CN * KS + k] = cn
+        buf[F_CS * KS + k] = cs
+        nx = buf[F_NX * KS + k]
+        ny = buf[F_NY * KS + k]
+        nz = buf[F_NZ * KS + k]
+        overlap = buf[F_OV * KS + k]
+        vrx = buf[F_VX * KS + k]
+        vry = buf[F_VY * KS + k]
+        vrz = buf[F_VZ * KS + k]
+        fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip = linear_unbonded(
+            nx, ny, nz, overlap, vrx, vry, vrz, buf[F_SX * KS + k], buf[F_SY * KS + k],
+            buf[F_SZ * KS + k], kn, ks, cn, cs, fric, dp_mode, dt)
+        fx = (fn + fdn) * nx + fsx + fdx
+        fy = (fn + fdn) * ny + fsy + fdy
+        fz = (fn + fdn) * nz + fsz + fdz
+        buf[O_FX * KS + k] = fx
+        buf[O_FY * KS + k] = fy
+        buf[O_FZ * KS + k] = fz
+        buf[O_CX * KS + k] = ny * fz - nz * fy           # n x F
+        buf[O_CY * KS + k] = nz * fx - nx * fz
+        buf[O_CZ * KS + k] = nx * fy - ny * fx
+        buf[O_SX * KS + k] = fsx
+        buf[O_SY * KS + k] = fsy
+        buf[O_SZ * KS + k] = fsz
+        buf[O_FN * KS + k] = fn
+        vn = vrx * nx + vry * ny + vrz * nz
+        buf[O_DASH * KS + k] = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+        buf[O_SLIP * KS + k] = d_slip
+        buf[O_BOND * KS + k] = 0.0
+        buf[O_FLAG * KS + k] = 0.0 if kn * overlap > 0.0 else FLAG_FALLBACK
+        buf[F_FR * KS + k] = fric
+
+
+@njit(cache=True, error_model="numpy")
+def law_fallback(k, buf, bonded, tenf, shearf, shear_limited, dp_mode, dt):
+    """Lane k again with the full ``contact.linear_cbond`` (bonded contacts, kn * overlap
+    <= 0); returns the new bond flag."""
+    nx = buf[F_NX * KS + k]
+    ny = buf[F_NY * KS + k]
+    nz = buf[F_NZ * KS + k]
+    vrx = buf[F_VX * KS + k]
+    vry = buf[F_VY * KS + k]
+    vrz = buf[F_VZ * KS + k]
+    fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
+        nx, ny, nz, buf[F_OV * KS + k], vrx, vry, vrz, buf[F_SX * KS + k], buf[F_SY * KS + k],
+        buf[F_SZ * KS + k], bonded, buf[F_KN * KS + k], buf[F_KS * KS + k],
+        buf[F_CN * KS + k], buf[F_CS * KS + k], buf[F_FR * KS + k], dp_mode, tenf, shearf,
+        shear_limited, dt)
+    fx = (fn + fdn) * nx + fsx + fdx
+    fy = (fn + fdn) * ny + fsy + fdy
+    fz = (fn + fdn) * nz + fsz + fdz
+    buf[O_FX * KS + k] = fx
+    buf[O_FY * KS + k] = fy
+    buf[O_FZ * KS + k] = fz
+    buf[O_CX * KS + k] = ny * fz - nz * fy
+    buf[O_CY * KS + k] = nz * fx - nx * fz
+    buf[O_CZ * KS + k] = nx * fy - ny * fx
+    buf[O_SX * KS + k] = fsx
+    buf[O_SY * KS + k] = fsy
+    buf[O_SZ * KS + k] = fsz
+    buf[O_FN * KS + k] = fn
+    vn = vrx * nx + vry * ny + vrz * nz
+    buf[O_DASH * KS + k] = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+    buf[O_SLIP * KS + k] = d_slip
+    buf[O_BOND * KS + k] = d_bond
+    return bnew
+
+
+# ---------------------------------------------------------------- the contact loops
+@njit(cache=True)
+def cross_step(xlist, xbuf, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, bs, fric,
+               dp_mode, tenf, shearf, shear_limited, dt, mof, acc, final):
+    """The cross pairs, in ascending index: the law (as forces.pair_forces), their
+    contribution to j scattered into acc, the rest kept in xbuf for i's thread. Returns the
+    first pair with an overlap error, or -1."""
+    for k in range(xlist.shape[0]):
+        p = xlist[k]
+        i = pair_i[p]
+        j = pair_j[p]
+        dx = bs[j, 0] - bs[i, 0]
+        dy = bs[j, 1] - bs[i, 1]
+        dz = bs[j, 2] - bs[i, 2]
+        ri = bs[i, BS_R]
+        rj = bs[j, BS_R]
+        rsum = ri + rj
+        d2 = dx * dx + dy * dy + dz * dz
+        bonded = pair_bonded[p]
+        if bonded == 0 and d2 >= rsum * rsum:
+            pair_shear[p, 0] = 0.0
+            pair_shear[p, 1] = 0.0
+            pair_shear[p, 2] = 0.0
+            pair_fn[p] = 0.0
+            for c in range(NX):
+                xbuf[k, c] = 0.0
+            continue
+        d = math.sqrt(d2)
+        overlap = rsum - d
+        if overlap > mof * min(ri, rj) or d == 0.0:
+            return p
+        nx = dx / d
+        ny = dy / d
+        nz = dz / d
+        ai = ri - 0.5 * overlap
+        aj = rj - 0.5 * overlap
+        vix = bs[i, 3] + ai * (bs[i, 7] * nz - bs[i, 8] * ny)
+        viy = bs[i, 4] + ai * (bs[i, 8] * nx - bs[i, 6] * nz)
+        viz = bs[i, 5] + ai * (bs[i, 6] * ny - bs[i, 7] * nx)
+        vjx = bs[j, 3] - aj * (bs[j, 7] * nz - bs[j, 8] * ny)
+        vjy = bs[j, 4] - aj * (bs[j, 8] * nx - bs[j, 6] * nz)
+        vjz = bs[j, 5] - aj * (bs[j, 6] * ny - bs[j, 7] * nx)
+        kn, ks, cn, cs = pair_constants(ri, rj, bs[i, BS_M], bs[j, BS_M], lp)
+        vrx = vjx - vix
+        vry = vjy - viy
+        vrz = vjz - viz
+        fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
+            nx, ny, nz, overlap, vrx, vry, vrz, pair_shear[p, 0], pair_shear[p, 1],
+            pair_shear[p, 2], bonded, kn, ks, cn, cs, fric, dp_mode, tenf, shearf,
+            shear_limited, dt)
+        pair_shear[p, 0] = fsx
+        pair_shear[p, 1] = fsy
+        pair_shear[p, 2] = fsz
+        pair_fn[p] = fn
+        pair_bonded[p] = bnew
+        fx = (fn + fdn) * nx + fsx + fdx
+        fy = (fn + fdn) * ny + fsy + fdy
+        fz = (fn + fdn) * nz + fsz + fdz
+        cx = ny * fz - nz * fy
+        cy = nz * fx - nx * fz
+        cz = nx * fy - ny * fx
+        fm = math.sqrt(fx * fx + fy * fy + fz * fz) if final else 0.0
+        acc[j, 0] += fx
+        acc[j, 1] += fy
+        acc[j, 2] += fz
+        acc[j, 3] -= aj * cx
+        acc[j, 4] -= aj * cy
+        acc[j, 5] -= aj * cz
+        acc[j, 6] += fm
+        vn = vrx * nx + vry * ny + vrz * nz
+        xbuf[k, 0] = fx
+        xbuf[k, 1] = fy
+        xbuf[k, 2] = fz
+        xbuf[k, 3] = cx
+        xbuf[k, 4] = cy
+        xbuf[k, 5] = cz
+        xbuf[k, 6] = ai
+        xbuf[k, 7] = aj
+        xbuf[k, 8] = fm
+        xbuf[k, 9] = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+        xbuf[k, 10] = d_slip
+        xbuf[k, 11] = d_bond
+        xbuf[k, 12] = 1.0
+    return -1
+
+
+@njit(cache=True)
+def range_step(lo, hi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+               nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs,
+               pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
+               pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
+               wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
+               shear_limited, gravity, local_damping, dt, mof):
+    """One cycle of the balls lo <= b < hi and of the pairs whose first ball is among them
+    (pairs to later ranges taken from xbuf): new contacts among the pairs apart, the pairs
+    in contact (as forces.pair_forces), the walls (as forces.wall_forces), the law of
+    motion (as integrate.integrate_balls). Touches no ball outside [lo, hi).
+
+    Energies go to pe[block] (pairs: dash, slip, bond) and be[block] (walls: dash, slip,
+    bond, work; balls: local damping, gravity, fixed supports).
+    The block's pair lists are updated in place (see ``classify``).
+    Returns (pairs that changed list, max squared displacement since the last rebuild,
+    err code, err ball / pair i, err other).
+    """
+    if hi <= lo:
+        return 0, 0.0, 0, 0, 0
+    blk0 = lo // BALL_BLOCK
+    blk1 = (hi + BALL_BLOCK - 1) // BALL_BLOCK
+    for blk in range(blk0, blk1):
+        for c in range(3):
+            pe[blk, c] = 0.0
+        for c in range(7):
+            be[blk, c] = 0.0
+    changes = 0
+    buf = np.zeros(NF * KS)
+    typ = np.zeros(KB, np.int64)
+    wsh2 = wshear.reshape((wshear.shape[0], wshear.shape[1] * 3))   # (for prefetch)
+    # ---- the sweep, block by block of balls. New contacts among the block's pairs apart
+    # at the last cycle, merged into its list of pairs in contact. Then those pairs in
+    # ascending index, in batches of KB: (A) geometry into the buffer, (B) the law,
+    # vectorized, lanes it flags (or bonded) redone by the full law, (C) stores and sums in
+    # ascending pair index. After each batch, the balls whose pairs are all done (those
+    # below the first ball of the next batch: their terms as j come from lower pair
+    # indices) get their walls, in wall order, and their law of motion, while their data
+    # is still in cache.
+    cur = -1                                       # block of the running pair energies
+    ld = 0.0
+    ls = 0.0
+    lb = 0.0
+    cwb = -1                                       # ... of the running wall energies
+    wd = 0.0
+    wsl = 0.0
+    wb = 0.0
+    ww = 0.0
+    cmb = -1                                       # ... of the running motion energies
+    e_local = 0.0
+    e_grav = 0.0
+    e_fixed = 0.0
+    d2max = 0.0
+    ecode = 0
+    eball = 0
+    x0 = np.searchsorted(xlist, iptr[lo])
+    xp = x0                                        # cross pairs, for the pairs in contact
+    xq = x0                                        # ... and for the pairs apart
+    nxt = lo                                       # first ball not yet moved
+    for blk in range(blk0, blk1):
+        b_hi = min(hi, (blk + 1) * BALL_BLOCK)
+        s0 = iptr[blk * BALL_BLOCK]                # the block's list segments (classify)
+        na = nseg[blk, 0]
+        ni = nseg[blk, 1]
+        # pairs apart at the last cycle: new contacts? (those still apart compacted in place)
+        nnew = 0
+        nrem = 0
+        for q in range(ni):
+            p = ilist[np.uint64(s0 + q)]
+            j = pair_j[p]
+            if j >= hi:
+                while xlist[xq] < p:
+                    xq += 1
+                act = xbuf[xq, 12] != 0.0
+            else:
+                i = pair_i[p]
+                dx = bs[j, 0] - bs[i, 0]
+                dy = bs[j, 1] - bs[i, 1]
+                dz = bs[j, 2] - bs[i, 2]
+                rsum = bs[i, BS_R] + bs[j, BS_R]
+                act = pair_bonded[p] != 0 or dx * dx + dy * dy + dz * dz < rsum * rsum
+            ilist[np.uint64(s0 + nrem)] = p
+            nwbuf[np.uint64(s0 + nnew)] = p
+            if act:
+                nnew += 1
+            else:
+                nrem += 1
+        if nnew > 0:
+            # merge the new contacts into the block's list, ascending
+            qa = s0
+            qe = s0 + na
+            qn = s0
+            qne = s0 + nnew
+            m = s0
+            while qa < qe or qn < qne:
+                if qn >= qne or (qa < qe and alist[qa] < nwbuf[qn]):
+                    lbuf[m] = alist[qa]
+                    qa += 1
+                else:
+                    lbuf[m] = nwbuf[qn]
+                    qn += 1
+                m += 1
+            L = lbuf[s0:m]
+            changes += nnew
+        else:
+            L = alist[s0:s0 + na]
+        nL = L.shape[0]
+        nsurv = 0                                  # pairs still in contact (alist, in place)
+        ngone = 0                                  # pairs that separated (gbuf)
+        q0 = 0
+        while True:
+            q1 = min(nL, q0 + KB)
+            nb_ = q1 - q0
+            if nb_ > 0:
+                for k in range(nb_):
+                    p = L[np.uint64(q0 + k)]
+                    i = pair_i[p]
+                    j = pair_j[p]
+                    if j >= hi:
+                        typ[k] = 2                     # a cross pair: computed before
+                        continue
+                    dx = bs[j, 0] - bs[i, 0]
+                    dy = bs[j, 1] - bs[i, 1]
+                    dz = bs[j, 2] - bs[i, 2]
+                    ri = bs[i, BS_R]
+                    rj = bs[j, BS_R]
+                    rsum = ri + rj
+                    d2 = dx * dx + dy * dy + dz * dz
+                    bonded = pair_bonded[p]
+                    if bonded == 0 and d2 >= rsum * rsum:
+                        typ[k] = 0                     # contact gone
+                        continue
+                    d = math.sqrt(d2)
+                    overlap = rsum - d
+                    if overlap > mof * min(ri, rj) or d == 0.0:
+                        return changes, 0.0, ERR_OVERLAP, i, j
+                    nx = dx / d
+                    ny = dy / d
+                    nz = dz / d
+                    ai = ri - 0.5 * overlap            # centre -> contact point distances
+                    aj = rj - 0.5 * overlap
+                    vix = bs[i, 3] + ai * (bs[i, 7] * nz - bs[i, 8] * ny)
+                    viy = bs[i, 4] + ai * (bs[i, 8] * nx - bs[i, 6] * nz)
+                    viz = bs[i, 5] + ai * (bs[i, 6] * ny - bs[i, 7] * nx)
+                    vjx = bs[j, 3] - aj * (bs[j, 7] * nz - bs[j, 8] * ny)
+                    vjy = bs[j, 4] - aj * (bs[j, 8] * nx - bs[j, 6] * nz)
+                    vjz = bs[j, 5] - aj * (bs[j, 6] * ny - bs[j, 7] * nx)
+                    buf[F_NX * KS + k] = nx
+                    buf[F_NY * KS + k] = ny
+                    buf[F_NZ * KS + k] = nz
+                    buf[F_OV * KS + k] = overlap
+                    buf[F_VX * KS + k] = vjx - vix
+                    buf[F_VY * KS + k] = vjy - viy
+                    buf[F_VZ * KS + k] = vjz - viz
+                    buf[F_SX * KS + k] = pair_shear[p, 0]
+                    buf[F_SY * KS + k] = pair_shear[p, 1]
+                    buf[F_SZ * KS + k] = pair_shear[p, 2]
+                    buf[R_RI * KS + k] = ri
+                    buf[R_RJ * KS + k] = rj
+                    buf[R_MI * KS + k] = bs[i, BS_M]
+                    buf[R_MJ * KS + k] = bs[j, BS_M]
+                    buf[F_AI * KS + k] = ai
+                    buf[F_AJ * KS + k] = aj
+                    typ[k] = 3 if bonded != 0 else 1
+                pair_law_batch(nb_, buf, fric, dp_mode, dt, lp)
+                for k in range(nb_):
+                    t = typ[k]
+                    if t == 3 or (t == 1 and buf[O_FLAG * KS + k] != 0.0):
+                        p = L[np.uint64(q0 + k)]
+                        pair_bonded[p] = law_fallback(k, buf, pair_bonded[p], tenf, shearf,
+                                                      shear_limited, dp_mode, dt)
+                for k in range(nb_):
+                    p = L[np.uint64(q0 + k)]
+                    i = pair_i[p]
+                    blk = i // BALL_BLOCK
+                    if blk != cur:
+                        if cur >= 0:
+                            pe[cur, 0] = ld
+                            pe[cur, 1] = ls
+                            pe[cur, 2] = lb
+                        cur = blk
+                        ld = 0.0
+                        ls = 0.0
+                        lb = 0.0
+                    t = typ[k]
+                    if t == 0:
+                        pair_shear[p, 0] = 0.0         # contact gone: history forgotten
+                        pair_shear[p, 1] = 0.0
+                        pair_shear[p, 2] = 0.0
+                        pair_fn[p] = 0.0
+                        gbuf[np.uint64(s0 + ngone)] = p
+                        ngone += 1
+                        changes += 1
+                        continue
+                    if t == 2:
+                        # a cross pair: computed before, its part for j already scattered
+                        while xlist[xp] < p:
+                            xp += 1
+                        if xbuf[xp, 12] == 0.0:
+                            gbuf[np.uint64(s0 + ngone)] = p
+                            ngone += 1
+                            changes += 1
+                            continue
+                        alist[np.uint64(s0 + nsurv)] = p
+                        nsurv += 1
+                        ai = xbuf[xp, 6]
+                        acc[i, 0] -= xbuf[xp, 0]
+                        acc[i, 1] -= xbuf[xp, 1]
+                        acc[i, 2] -= xbuf[xp, 2]
+                        acc[i, 3] -= ai * xbuf[xp, 3]
+                        acc[i, 4] -= ai * xbuf[xp, 4]
+                        acc[i, 5] -= ai * xbuf[xp, 5]
+                        acc[i, 6] += xbuf[xp, 8]
+                        ld += xbuf[xp, 9]
+                        ls += xbuf[xp, 10]
+                        lb += xbuf[xp, 11]
+                        continue
+                    j = pair_j[p]
+                    alist[np.uint64(s0 + nsurv)] = p
+                    nsurv += 1
+                    pair_shear[p, 0] = buf[O_SX * KS + k]
+                    pair_shear[p, 1] = buf[O_SY * KS + k]
+                    pair_shear[p, 2] = buf[O_SZ * KS + k]
+                    if final:
+                        pair_fn[p] = buf[O_FN * KS + k]
+                    fx = buf[O_FX * KS + k]
+                    fy = buf[O_FY * KS + k]
+                    fz = buf[O_FZ * KS + k]
+                    cx = buf[O_CX * KS + k]
+                    cy = buf[O_CY * KS + k]
+                    cz = buf[O_CZ * KS + k]
+                    ai = buf[F_AI * KS + k]
+                    aj = buf[F_AJ * KS + k]
+                    acc[j, 0] += fx
+                    acc[j, 1] += fy
+                    acc[j, 2] += fz
+                    acc[i, 0] -= fx
+                    acc[i, 1] -= fy
+                    acc[i, 2] -= fz
+                    acc[i, 3] -= ai * cx
+                    acc[i, 4] -= ai * cy
+                    acc[i, 5] -= ai * cz
+                    acc[j, 3] -= aj * cx
+                    acc[j, 4] -= aj * cy
+                    acc[j, 5] -= aj * cz
+                    if final:
+                        fm = math.sqrt(fx * fx + fy * fy + fz * fz)
+                        acc[i, 6] += fm
+                        acc[j, 6] += fm
+                    ld += buf[O_DASH * KS + k]
+                    ls += buf[O_SLIP * KS + k]
+                    lb += buf[O_BOND * KS + k]
+            lim = pair_i[L[q1]] if q1 < nL else b_hi
+            if lim > nxt:
+                # ---- walls of the balls nxt <= b < lim (their candidates are contiguous)
+                c_hi = bw_ptr[lim]
+                for c0 in range(bw_ptr[nxt], c_hi, KB):
+                    nw_ = min(c_hi, c0 + KB) - c0
+                    for k in range(nw_):
+                        c = c0 + k
+                        if c + KB < wc_ball.shape[0]:
+                            prefetch(wsh2, wc_ball[c + KB], 3 * bw_w[c + KB])
+                        b = wc_ball[c]
+                        w = bw_w[c]
+                        r = radius[b]
+                        overlap, nx, ny, nz = wall_contact(
+                            wkind[w], wpoint[w, 0], wpoint[w, 1], wpoint[w, 2], wdir[w, 0],
+                            wdir[w, 1], wdir[w, 2], wradius[w], wextent[w, 0], wextent[w, 1],
+                            bs[b, 0], bs[b, 1], bs[b, 2], r)
+                        if overlap <= 0.0:
+                            typ[k] = 0
+                            continue
+                        if overlap > mof * r:
+                            return changes, 0.0, ERR_OVERLAP, b, -1 - w   # walls: -1 - index
+                        typ[k] = 1
+                        a = r - 0.5 * overlap
+                        buf[F_NX * KS + k] = nx
+                        buf[F_NY * KS + k] = ny
+                        buf[F_NZ * KS + k] = nz
+                        buf[F_OV * KS + k] = overlap
+                        buf[F_VX * KS + k] = bs[b, 3] - a * (bs[b, 7] * nz - bs[b, 8] * ny) - wvel[w, 0]
+                        buf[F_VY * KS + k] = bs[b, 4] - a * (bs[b, 8] * nx - bs[b, 6] * nz) - wvel[w, 1]
+                        buf[F_VZ * KS + k] = bs[b, 5] - a * (bs[b, 6] * ny - bs[b, 7] * nx) - wvel[w, 2]
+                        buf[F_SX * KS + k] = wshear[b, w, 0]
+                        buf[F_SY * KS + k] = wshear[b, w, 1]
+                        buf[F_SZ * KS + k] = wshear[b, w, 2]
+                        buf[F_KN * KS + k] = wk[c, 0]
+                        buf[F_KS * KS + k] = wk[c, 1]
+                        buf[F_CN * KS + k] = wk[c, 2]
+                        buf[F_CS * KS + k] = wk[c, 3]
+                        buf[F_FR * KS + k] = wfric[w]
+                        buf[F_AI * KS + k] = a
+                    law_batch(nw_, buf, dp_mode, dt)
+                    for k in range(nw_):
+                        if typ[k] == 1 and buf[O_FLAG * KS + k] != 0.0:
+                            law_fallback(k, buf, 0, 0.0, 0.0, False, dp_mode, dt)
+                    for k in range(nw_):
+                        c = c0 + k
+                        b = wc_ball[c]
+                        w = bw_w[c]
+                        blk = b // BALL_BLOCK
+                        if blk != cwb:
+                            if cwb >= 0:
+                                be[cwb, 0] = wd
+                                be[cwb, 1] = wsl
+                                be[cwb, 2] = wb
+                                be[cwb, 3] = ww
+                            cwb = blk
+                            wd = 0.0
+                            wsl = 0.0
+                            wb = 0.0
+                            ww = 0.0
+                        if typ[k] == 0:
+                            wshear[b, w, 0] = 0.0
+                            wshear[b, w, 1] = 0.0
+                            wshear[b, w, 2] = 0.0
+                            wout[c, 0] = 0.0
+                            wout[c, 1] = 0.0
+                            wout[c, 2] = 0.0
+                            wout[c, 3] = 0.0
+                            continue
+                        wshear[b, w, 0] = buf[O_SX * KS + k]
+                        wshear[b, w, 1] = buf[O_SY * KS + k]
+                        wshear[b, w, 2] = buf[O_SZ * KS + k]
+                        gx = buf[O_FX * KS + k]
+                        gy = buf[O_FY * KS + k]
+                        gz = buf[O_FZ * KS + k]
+                        a = buf[F_AI * KS + k]
+                        acc[b, 0] += gx
+                        acc[b, 1] += gy
+                        acc[b, 2] += gz
+                        wout[c, 0] = gx
+                        wout[c, 1] = gy
+                        wout[c, 2] = gz
+                        wout[c, 3] = buf[O_FN * KS + k]
+                        acc[b, 3] -= a * buf[O_CX * KS + k]
+                        acc[b, 4] -= a * buf[O_CY * KS + k]
+                        acc[b, 5] -= a * buf[O_CZ * KS + k]
+                        if final:
+                            acc[b, 6] += math.sqrt(gx * gx + gy * gy + gz * gz)
+                        wd += buf[O_DASH * KS + k]
+                        wsl += buf[O_SLIP * KS + k]
+                        wb += buf[O_BOND * KS + k]
+                        if wmass[w] <= 0.0:            # a driven wall does work on the balls
+                            ww += (gx * wvel[w, 0] + gy * wvel[w, 1] + gz * wvel[w, 2]) * dt
+                # ---- law of motion of the balls nxt <= b < lim (as integrate.integrate_balls)
+                for bb in range(nxt, lim):
+                    b = np.uint64(bb)                  # (unsigned: no wraparound code)
+                    # the leading edge of the sweep's window of second balls j
+                    prefetch(bs, bb + PF_AHEAD, 0)
+                    prefetch(bs, bb + PF_AHEAD, 8)
+                    prefetch(acc, bb + PF_AHEAD, 0)
+                    blk = bb // BALL_BLOCK
+                    if blk != cmb:
+                        if cmb >= 0:
+                            be[cmb, 4] = e_local
+                            be[cmb, 5] = e_grav
+                            be[cmb, 6] = e_fixed
+                        cmb = blk
+                        e_local = 0.0
+                        e_grav = 0.0
+                        e_fixed = 0.0
+                    fx = acc[b, 0]
+                    fy = acc[b, 1]
+                    fz = acc[b, 2]
+                    tx = acc[b, 3]
+                    ty = acc[b, 4]
+                    tz = acc[b, 5]
+                    mode = bs[b, BS_MODE]
+                    if final or mode == 2.0:
+                        force[b, 0] = fx
+                        force[b, 1] = fy
+                        force[b, 2] = fz
+                        torque[b, 0] = tx
+                        torque[b, 1] = ty
+                        torque[b, 2] = tz
+                        fmag[b] = acc[b, 6]
+                    for c in range(7):
+                        acc[b, c] = 0.0
+                    if mode == 2.0:
+                        continue                       # a pebble: its clump moves it
+                    if mode == 1.0:
+                        e_fixed -= (fx * bs[b, 3] + fy * bs[b, 4] + fz * bs[b, 5]) * dt
+                        e_fixed -= (tx * bs[b, 6] + ty * bs[b, 7] + tz * bs[b, 8]) * dt
+                        for k in range(3):
+                            bs[b, BS_X + k] += bs[b, BS_V + k] * dt
+                    else:
+                        m = bs[b, BS_M]
+                        inv_m = bs[b, BS_IM]
+                        inv_i = bs[b, BS_II]
+                        for k in range(3):
+                            f = (fx if k == 0 else (fy if k == 1 else fz)) + m * gravity[k]
+                            v = bs[b, BS_V + k]
+                            if local_damping > 0.0 and v != 0.0:
+                                fd = -local_damping * abs(f) * (1.0 if v > 0.0 else -1.0)
+                                e_local -= fd * v * dt
+                                f += fd
+                            v += f * inv_m * dt
+                            e_grav += m * gravity[k] * v * dt
+                            bs[b, BS_V + k] = v
+                            bs[b, BS_X + k] += v * dt
+                            t = tx if k == 0 else (ty if k == 1 else tz)
+                            om = bs[b, BS_W + k]
+                            if local_damping > 0.0 and om != 0.0:
+                                td = -local_damping * abs(t) * (1.0 if om > 0.0 else -1.0)
+                                e_local -= td * om * dt
+                                t += td
+                            bs[b, BS_W + k] = om + t * inv_i * dt
+                        if ecode == 0 and not (math.isfinite(bs[b, 3]) and math.isfinite(bs[b, 4])
+                                               and math.isfinite(bs[b, 5])):
+                            ecode = ERR_NONFINITE
+                            eball = bb
+                    ex = bs[b, 0] - pos_ref[b, 0]
+                    ey = bs[b, 1] - pos_ref[b, 1]
+                    ez = bs[b, 2] - pos_ref[b, 2]
+                    d2 = ex * ex + ey * ey + ez * ez
+                    if d2 > d2max:
+                        d2max = d2
+                nxt = lim
+            if q1 >= nL:
+                break
+            q0 = q1
+        if ngone > 0:
+            # the separated pairs into the block's ilist segment: merge from the back
+            qi = s0 + nrem - 1
+            qg = s0 + ngone - 1
+            m = s0 + nrem + ngone - 1
+            while qg >= s0:
+                if qi >= s0 and ilist[qi] > gbuf[qg]:
+                    ilist[m] = ilist[qi]
+                    qi -= 1
+                else:
+                    ilist[m] = gbuf[qg]
+                    qg -= 1
+                m -= 1
+        nseg[blk, 0] = nsurv
+        nseg[blk, 1] = nrem + ngone
+    if cur >= 0:
+        pe[cur, 0] = ld
+        pe[cur, 1] = ls
+        pe[cur, 2] = lb
+    if cwb >= 0:
+        be[cwb, 0] = wd
+        be[cwb, 1] = wsl
+        be[cwb, 2] = wb
+        be[cwb, 3] = ww
+    if cmb >= 0:
+        be[cmb, 4] = e_local
+        be[cmb, 5] = e_grav
+        be[cmb, 6] = e_fixed
+    return changes, d2max, ecode, eball, eball
+
+
+# ---------------------------------------------------------------- after the balls
+@njit(cache=True)
+def _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel,
+                 force, torque, body, offset, pos_ref, wpoint, wvel, wmass, wactive,
+                 wpoint_ref, gravity, local_damping, dt, half_skin2, d2max, bs):
+    """Energies over blocks in block order, the walls' forces and motion,
+    the clumps. Returns NEED_* for the cycle."""
+    pd = 0.0
+    ps = 0.0
+    pb = 0.0
+    for blk in range(pe.shape[0]):
+        pd += pe[blk, 0]
+        ps += pe[blk, 1]
+        pb += pe[blk, 2]
+    t = np.zeros(7)
+    for blk in range(be.shape[0]):
+        for k in range(7):
+            t[k] += be[blk, k]
+    energy[2] += pd
+    energy[3] += ps
+    energy[4] += pb
+    energy[2] += t[0]
+    energy[3] += t[1]
+    energy[4] += t[2]
+    energy[6] += t[3]
+    energy[5] += t[4]
+    energy[7] += t[5]
+    energy[8] += t[6]
+    for w in range(wkind.shape[0]):
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        for k in range(wc_ptr[w], wc_ptr[w + 1]):
+            c = wc_idx[k]
+            sx -= wout[c, 0]
+            sy -= wout[c, 1]
+            sz -= wout[c, 2]
+        wforce[w, 0] = sx
+        wforce[w, 1] = sy
+        wforce[w, 2] = sz
+    if bmass.shape[0] > 0:
+        integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel, force,
+                         torque, body, offset, gravity, local_damping, dt, energy)
+        for i in range(pos.shape[0]):
+            if body[i] >= 0:
+                for k in range(3):
+                    bs[i, BS_X + k] = pos[i, k]
+                    bs[i, BS_V + k] = vel[i, k]
+                    bs[i, BS_W + k] = angvel[i, k]
+                ex = pos[i, 0] - pos_ref[i, 0]
+                ey = pos[i, 1] - pos_ref[i, 1]
+                ez = pos[i, 2] - pos_ref[i, 2]
+                d2max = max(d2max, ex * ex + ey * ey + ez * ez)
+    integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt)
+    if d2max > half_skin2:
+        return NEED_REBUILD
+    for w in range(wkind.shape[0]):
+        if wactive[w]:
+            ex = wpoint[w, 0] - wpoint_ref[w, 0]
+            ey = wpoint[w, 1] - wpoint_ref[w, 1]
+            ez = wpoint[w, 2] - wpoint_ref[w, 2]
+            if ex * ex + ey * ey + ez * ez > half_skin2:
+                return NEED_WALLS
+    return NEED_NONE
+
+
+@njit(cache=True)
+def strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout, wc_ball, bw_w, wk,
+                  wshear):
+    """Energy stored in the linear springs of all contacts (pairs, then walls)."""
+    total = 0.0
+    npair = pair_fn.shape[0]
+    for b0 in range(0, npair, 1024):
+        loc = 0.0
+        for p in range(b0, min(npair, b0 + 1024)):
+            fn = pair_fn[p]
+            s2 = pair_shear[p, 0] ** 2 + pair_shear[p, 1] ** 2 + pair_shear[p, 2] ** 2
+            if fn == 0.0 and s2 == 0.0:
+                continue
+            kn, ks = ball_ball_stiffness(radius[pair_i[p]], radius[pair_j[p]], lp[0], lp[1],
+                                         lp[2], lp[3])
+            loc += 0.5 * fn * fn / kn + 0.5 * s2 / ks
+        total += loc
+    loc = 0.0
+    for c in range(wc_ball.shape[0]):
+        fn = wout[c, 3]
+        b = wc_ball[c]
+        w = bw_w[c]
+        loc += 0.5 * fn * fn / wk[c, 0] + 0.5 * (wshear[b, w, 0] ** 2 + wshear[b, w, 1] ** 2
+                                                + wshear[b, w, 2] ** 2) / wk[c, 1]
+    return total + loc
+
+
+# ---------------------------------------------------------------- the cycles
+@njit(cache=True)
+def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed, body,
+                   offset, bpos, bvel, bquat, bangmom, bmass, binertia,
+                   wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce,
+                   wshear, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos_ref,
+                   wpoint_ref, half_skin2, lp, iptr, inv, nseg, alist, ilist, nl, bw_ptr,
+                   bw_w, wk, wc_ptr, wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, fric, dp_mode,
+                   tenf, shearf, shear_limited, gravity, local_damping, dt, mof, energy, err):
+    """Run up to n cycles on the calling thread; returns (cycles done, NEED_*)."""
+    nb = pos.shape[0]
+    npair = pair_i.shape[0]
+    nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK
+    acc[:] = 0.0                     # per ball: fx fy fz tx ty tz |F| (one cache line)
+    pe = np.zeros((nbb, 3))
+    be = np.zeros((nbb, 7))
+    pack_balls(pos, vel, angvel, radius, mass, inv, fixed, body, bs)
+    xlist = np.zeros(0, np.int64)
+    xbuf = np.zeros((0, NX))
+    wout = np.zeros((bw_w.shape[0], 4))
+    done = 0
+    need = NEED_NONE
+    for s in range(n):
+        if nl[2]:
+            classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist,
+                     nseg)
+            nl[2] = 0
+        final = s == n - 1
+        changes, d2max, ecode, e1, e2 = range_step(
+            0, nb, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+            nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
+            angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
+            bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
+            wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
+            local_damping, dt, mof)
+        if ecode != 0:
+            err[0] = ecode
+            err[1] = e1
+            err[2] = e2
+            if ecode == ERR_OVERLAP:
+                unpack_balls(bs, pos, vel, angvel)
+                return s, NEED_NONE
+        need = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel, bquat, bangmom, bmass, binertia,
+                            pos, vel, angvel, force, torque, body, offset, pos_ref, wpoint,
+                            wvel, wmass, wactive, wpoint_ref, gravity, local_damping, dt,
+                            half_skin2, d2max, bs)
+        if ecode != 0:
+            unpack_balls(bs, pos, vel, angvel)
+            return s, NEED_NONE
+        done = s + 1
+        if need != NEED_NONE:
+            break
+    if done > 0:
+        energy[1] = strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout,
+                                  wc_ball, bw_w, wk, wshear)
+    unpack_balls(bs, pos, vel, angvel)
+    return done, need
+
+
+@njit(cache=True, parallel=True)
+def advance_parallel(nthreads, n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed,
+                     body, offset, bpos, bvel, bquat, bangmom, bmass, binertia,
+                     wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric,
+                     wforce, wshear, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos_ref,
+                     wpoint_ref, half_skin2, lp, iptr, inv, nseg, alist, ilist, nl, bw_ptr,
+                     bw_w, wk, wc_ptr, wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, fric, dp_mode,
+                     tenf, shearf, shear_limited, gravity, local_damping, dt, mof, energy, err):
+    """``advance_serial`` on ``nthreads`` numba threads (ball ranges, see the module
+    docstring): the same bits for any thread count."""
+    nb = pos.shape[0]
+    npair = pair_i.shape[0]
+    nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK
+    bounds = thread_bounds(iptr, bw_ptr, nb, nthreads)
+    nt = bounds.shape[0] - 1
+    xlist = cross_pairs(pair_i, pair_j, bounds)
+    xbuf = np.zeros((xlist.shape[0], NX))
+    acc[:] = 0.0
+    pe = np.zeros((nbb, 3))
+    be = np.zeros((nbb, 7))
+    pack_balls(pos, vel, angvel, radius, mass, inv, fixed, body, bs)
+    wout = np.zeros((bw_w.shape[0], 4))
+    tres = np.zeros((nt, 4), np.int64)
+    td2 = np.zeros(nt)
+    done = 0
+    need = NEED_NONE
+    for s in range(n):
+        if nl[2]:
+            classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist,
+                     nseg)
+            nl[2] = 0
+        final = s == n - 1
+        bad = cross_step(xlist, xbuf, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp,
+                         bs, fric, dp_mode, tenf, shearf, shear_limited, dt, mof, acc, final)
+        if bad >= 0:
+            err[0] = ERR_OVERLAP
+            err[1] = pair_i[bad]
+            err[2] = pair_j[bad]
+            unpack_balls(bs, pos, vel, angvel)
+            return s, NEED_NONE
+        for t in prange(nt):
+            changes, d2max, ecode, e1, e2 = range_step(
+                bounds[t], bounds[t + 1], final, pair_i, pair_j, pair_shear, pair_fn,
+                pair_bonded, lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf,
+                acc, pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed,
+                body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
+                wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
+                shear_limited, gravity, local_damping, dt, mof)
+            tres[t, 0] = changes
+            tres[t, 1] = ecode
+            tres[t, 2] = e1
+            tres[t, 3] = e2
+            td2[t] = d2max
+        changes = 0
+        d2max = 0.0
+        ecode = 0
+        for t in range(nt):
+            changes += tres[t, 0]
+            d2max = max(d2max, td2[t])
+            if ecode == 0 and tres[t, 1] != 0:
+                ecode = tres[t, 1]
+                err[0] = tres[t, 1]
+                err[1] = tres[t, 2]
+                err[2] = tres[t, 3]
+        if ecode == ERR_OVERLAP:
+            unpack_balls(bs, pos, vel, angvel)
+            return s, NEED_NONE
+        need = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel, bquat, bangmom, bmass, binertia,
+                            pos, vel, angvel, force, torque, body, offset, pos_ref, wpoint,
+                            wvel, wmass, wactive, wpoint_ref, gravity, local_damping, dt,
+                            half_skin2, d2max, bs)
+        if ecode != 0:
+            unpack_balls(bs, pos, vel, angvel)
+            return s, NEED_NONE
+        done = s + 1
+        if need != NEED_NONE:
+            break
+    if done > 0:
+        energy[1] = strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout,
+                                  wc_ball, bw_w, wk, wshear)
+    unpack_balls(bs, pos, vel, angvel)
+    return done, need

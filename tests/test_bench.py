@@ -1,0 +1,200 @@
+"""The benchmark entry point and the engine's determinism across thread counts.
+
+- ``python -m soilimpact.bench`` runs a reduced workload (500 balls, 200 steps) and prints
+  one JSON line with the documented keys (no speed is asserted).
+- Trajectories are bit-identical (np.array_equal) for 1, 2 and 3 threads, and equal to
+  the plain reference loop (``engine.advance``) the fast kernels replace: on the workload
+  law, and on a system with every branch of the law (bonds, dashpots, a moving disc and a
+  cylinder wall, a clump, a fixed ball, local damping, the deformability stiffness).
+- The vectorized form of the law (``kernels.law_batch``) gives the bits of
+  ``contact.linear_cbond``.
+"""
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from numba import njit
+
+from soilimpact import bench
+from soilimpact.dem import ContactParams, Model, Simulation
+from soilimpact.dem import kernels as kn
+from soilimpact.dem.clump import mass_properties_voxel
+from soilimpact.dem.contact import linear_cbond
+
+W1 = os.path.join(os.environ.get("SOILIMPACT_BENCH_DIR", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "bench")),
+                  "w1_packing.txt")
+SRC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src")
+KEYS = {"particle_steps_per_s", "n_balls", "steps", "threads", "wall_s", "compile_s",
+        "mean_coordination"}
+
+
+def _packing(tmp_path, n=500):
+    """The first n balls of W1, or (without the shared file) a settled-looking lattice."""
+    if os.path.exists(W1):
+        return W1, n
+    rng = np.random.default_rng(7)
+    r = rng.uniform(1.0e-3, 1.3e-3, n)
+    side = int(math.ceil(n ** (1 / 3)))
+    idx = np.arange(n)
+    pos = np.stack([idx % side, (idx // side) % side, idx // side ** 2], axis=1) * 2.45e-3
+    pos = pos + 1.35e-3
+    path = tmp_path / "packing.txt"
+    np.savetxt(path, np.column_stack([pos, r]), header="x y z r")
+    return str(path), n
+
+
+def _workload_sim(path, n, threads):
+    pos, rad = bench.load_packing(path, n)
+    return bench.workload_simulation(bench.workload_model(pos, rad, 0.02), threads)
+
+
+def _state(sim):
+    m = sim.model
+    return [m.pos_m, m.vel_m_s, m.angvel_rad_s, m.force_N, m.torque_N_m, m.pair_shear_N,
+            m.pair_fn_N, m.pair_bonded, m.wshear_N, m.wforce_N, m.wpoint_m, m.bpos_m,
+            m.bquat, m.bangmom_kg_m2_s, sim.fmag]
+
+
+def _assert_same(a, b):
+    for x, y in zip(_state(a), _state(b)):
+        assert x.shape == y.shape and np.array_equal(x, y)
+
+
+def test_bench_cli_prints_one_json_line(tmp_path):
+    path, n = _packing(tmp_path)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = SRC + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    out = subprocess.run([sys.executable, "-m", "soilimpact.bench", "--packing", path,
+                          "--steps", "200", "--threads", "1", "--n-max", str(n)],
+                         env=env, capture_output=True, text=True, check=True).stdout
+    lines = [ln for ln in out.splitlines() if ln.strip()]
+    assert len(lines) == 1
+    res = json.loads(lines[0])
+    assert KEYS <= set(res)
+    assert res["n_balls"] == n and res["steps"] == 200 and res["threads"] == 1
+    assert res["wall_s"] > 0 and res["compile_s"] >= 0 and res["particle_steps_per_s"] > 0
+    assert 0.0 <= res["mean_coordination"] < 13.0
+
+
+def test_workload_trajectory_is_bit_identical_for_1_2_3_threads_and_the_reference(tmp_path):
+    path, n = _packing(tmp_path)
+    runs = []
+    for threads, reference in ((1, True), (1, False), (2, False), (3, False)):
+        sim = _workload_sim(path, n, threads)
+        sim.cycle(150, reference=reference)
+        sim.cycle(50, reference=reference)            # histories carried across calls
+        runs.append(sim)
+    for other in runs[1:]:
+        _assert_same(runs[0], other)
+    # the energy sums are associated per block in the kernels, identically for any count
+    for other in runs[2:]:
+        assert np.array_equal(runs[1].energy, other.energy)
+    np.testing.assert_allclose(runs[1].energy, runs[0].energy, rtol=1e-9, atol=1e-18)
+
+
+def _rich_system(threads):
+    """Bonds, dashpots (dp_mode 3), deformability stiffness, a clump, a fixed ball, local
+    damping, a plane, a cylinder and a moving disc impactor (wall rebuilds)."""
+    rng = np.random.default_rng(3)
+    m = Model()
+    nx, ny, nz = 7, 7, 9
+    r0 = 1e-3
+    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"),
+                 -1).reshape(-1, 3)
+    pos = (g - (nx - 1) / 2) * 1.98 * r0 * np.array([1, 1, 0]) + np.array([0, 0, 1.0])
+    pos[:, 2] = r0 + g[:, 2] * 1.98 * r0
+    pos += rng.normal(0, 2e-5, pos.shape)
+    rad = r0 * rng.uniform(0.97, 1.03, len(pos))
+    m.add_balls(pos, rad, density_kg_m3=2600.0)
+    m.fixed[0] = 1
+    top = pos[:, 2].max() + 2 * r0
+    peb = np.array([[0, 0, top], [1.6e-3, 0, top], [0.8e-3, 1.4e-3, top]])
+    mass, centre, tensor, _ = mass_properties_voxel(peb, 1e-3, 2e-4, density_kg_m3=2600.0)
+    m.add_clump(peb, 1e-3, mass, centre, tensor)
+    m.add_plane((0, 0, 0), (0, 0, 1), fric=0.4)
+    m.add_cylinder((0, 0, 0), (0, 0, 1), 9.45e-3, (0.0, 0.05), fric=0.3)
+    m.add_disc((0, 0, top + 1.3e-3), (0, 0, -1), 4e-3, velocity_m_s=(0, 0, -3.0), fric=0.2)
+    p = ContactParams(emod_Pa=1e8, ks_over_kn=0.7, fric=0.35, dp_nratio=0.3, dp_sratio=0.2,
+                      dp_mode=3, cb_tenf_N=0.5, cb_shearf_N=0.4, shear_limited=True)
+    sim = Simulation(m, p, gravity_m_s2=(0, 0, -9.81), local_damping=0.1, dt_s=2e-7,
+                     skin_m=1e-4, threads=threads)
+    sim.install_bonds(gap_m=2e-5)
+    return sim
+
+
+def test_rich_system_is_bit_identical_for_1_2_3_threads_and_the_reference():
+    runs = []
+    for threads, reference in ((1, True), (1, False), (2, False), (3, False)):
+        sim = _rich_system(threads)
+        for _ in range(4):
+            sim.cycle(150, reference=reference)
+        runs.append(sim)
+    assert runs[0].model.pair_bonded.sum() > 0           # bonds survived to the end ...
+    assert runs[1].n_wall_rebuilds > 1                   # ... the disc moved past its reach
+    for other in runs[1:]:
+        _assert_same(runs[0], other)
+        assert other.n_rebuilds == runs[0].n_rebuilds
+    for other in runs[2:]:
+        assert np.array_equal(runs[1].energy, other.energy)
+
+
+@njit
+def _cbond_lanes(buf, n, dp_mode, dt):
+    out = np.empty((n, 9))
+    for k in range(n):
+        r = linear_cbond(buf[kn.F_NX * kn.KS + k], buf[kn.F_NY * kn.KS + k],
+                         buf[kn.F_NZ * kn.KS + k], buf[kn.F_OV * kn.KS + k],
+                         buf[kn.F_VX * kn.KS + k], buf[kn.F_VY * kn.KS + k],
+                         buf[kn.F_VZ * kn.KS + k], buf[kn.F_SX * kn.KS + k],
+                         buf[kn.F_SY * kn.KS + k], buf[kn.F_SZ * kn.KS + k], 0,
+                         buf[kn.F_KN * kn.KS + k], buf[kn.F_KS * kn.KS + k],
+                         buf[kn.F_CN * kn.KS + k], buf[kn.F_CS * kn.KS + k],
+                         buf[kn.F_FR * kn.KS + k], dp_mode, 0.0, 0.0, True, dt)
+        fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz = r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]
+        nx, ny, nz = buf[kn.F_NX * kn.KS + k], buf[kn.F_NY * kn.KS + k], buf[kn.F_NZ * kn.KS + k]
+        out[k, 0] = (fn + fdn) * nx + fsx + fdx
+        out[k, 1] = (fn + fdn) * ny + fsy + fdy
+        out[k, 2] = (fn + fdn) * nz + fsz + fdz
+        out[k, 3] = fsx
+        out[k, 4] = fsy
+        out[k, 5] = fsz
+        out[k, 6] = fn
+        out[k, 7] = r[9]
+        out[k, 8] = r[10]
+    return out
+
+
+@pytest.mark.parametrize("dp_mode", [0, 1, 2, 3])
+def test_vectorized_law_gives_the_bits_of_linear_cbond(dp_mode):
+    """kernels.law_batch (compiled, vectorized) against contact.linear_cbond, lane by lane:
+    sliding and sticking, zero and turned shear histories, every dashpot mode."""
+    rng = np.random.default_rng(11 + dp_mode)
+    n = kn.KB
+    for _ in range(50):
+        buf = np.zeros(kn.NF * kn.KS)
+        f = lambda field: buf[field * kn.KS:field * kn.KS + n]
+        nrm = rng.normal(size=(3, n))
+        nrm /= np.linalg.norm(nrm, axis=0)
+        f(kn.F_NX)[:], f(kn.F_NY)[:], f(kn.F_NZ)[:] = nrm
+        f(kn.F_OV)[:] = rng.uniform(1e-8, 1e-5, n)
+        for fld in (kn.F_VX, kn.F_VY, kn.F_VZ):
+            f(fld)[:] = rng.normal(size=n) * rng.choice([0.0, 1e-4, 1e-1], n)
+        scale = rng.choice([0.0, 1e-3, 1.0], n)
+        for fld in (kn.F_SX, kn.F_SY, kn.F_SZ):
+            f(fld)[:] = rng.normal(size=n) * scale
+        f(kn.F_KN)[:] = rng.uniform(1e4, 1e6, n)
+        f(kn.F_KS)[:] = rng.uniform(1e4, 1e6, n)
+        f(kn.F_CN)[:] = rng.uniform(0, 5, n)
+        f(kn.F_CS)[:] = rng.choice([0.0, 1.0], n) * rng.uniform(0, 5, n)
+        f(kn.F_FR)[:] = rng.choice([0.0, 0.3, 0.5], n)
+        want = _cbond_lanes(buf, n, dp_mode, 1e-6)
+        kn.law_batch(n, buf, dp_mode, 1e-6)
+        got = np.stack([f(kn.O_FX), f(kn.O_FY), f(kn.O_FZ), f(kn.O_SX), f(kn.O_SY),
+                        f(kn.O_SZ), f(kn.O_FN), f(kn.O_SLIP), f(kn.O_BOND)], axis=1)
+        assert np.array_equal(got.view(np.int64), want.view(np.int64))
+        assert not f(kn.O_FLAG).any()
+        assert (want[:, 7] > 0).any() and (want[:, 7] == 0).any()   # slips and sticks
