@@ -115,6 +115,9 @@ class Simulation:
     restore_dt_s resume a saved run (io.load_state) without recomputing anything.
     threads: numba threads for the cycle (None: the environment variable
     ``SOILIMPACT_THREADS``, else 1); results are bit-identical for any thread count.
+    Changes made to the model between calls (radii, masses, inertias, walls, bonds,
+    velocities, parameters, added or removed balls) are picked up by the next call; balls
+    moved by hand by more than half a skin need ``rebuild()``, as in the reference loop.
     """
 
     def __init__(self, model, params, gravity_m_s2=(0.0, 0.0, 0.0), local_damping=0.0,

@@ -2,7 +2,7 @@
 reference loop over ``forces.pair_forces``, ``forces.wall_forces`` and
 ``integrate.integrate_balls``), made fast. Same trajectories, bit for bit.
 
-Per neighbour rebuild (``prepare_pairs``, ``prepare_walls``): int32 copies of the pair
+Per neighbour rebuild (``prepare_pairs``, ``prepare_walls``): uint32 copies of the pair
 indices, first-index offsets, 1/m and 1/I, and per-wall candidate lists (the balls within
 reach of each active wall; the others cannot touch it before the next wall rebuild, are
 not visited, and have the zero wall shear history the reference would give them).
@@ -29,7 +29,7 @@ Per cycle, one sweep over the balls in index order, block by block (``range_step
   from lower pair indices), its wall contacts and its law of motion follow, while its
   data is still in cache; the rows ahead of the sweep are prefetched.
 
-Indices into the hot arrays are unsigned (int32 pair indices, np.uint64 loop positions):
+Indices into the hot arrays are unsigned (uint32 pair indices, np.uint64 loop positions):
 numba emits negative-index wraparound code for every signed index, about 10 % of a cycle.
 
 Determinism. Every ball's force, torque and |F| are summed from 0.0 over its pairs in
@@ -113,7 +113,7 @@ def prefetch(typingctx, arr, row, col):
 # ---------------------------------------------------------------- set-up (per rebuild)
 @njit(cache=True)
 def prepare_pairs(pair_i, pair_j, mass, inertia, n_balls, pi, pj, iptr, inv):
-    """Fill pi, pj (int32 copies of the pair indices), iptr (N+1: the pairs of first index
+    """Fill pi, pj (uint32 copies of the pair indices), iptr (N+1: the pairs of first index
     b are iptr[b]:iptr[b+1]) and inv (N, 2) = 1/m, 1/I. Returns False when the pairs are
     not sorted by (i, j) with i < j < N. (The caller allocates: numpy's large arrays get
     transparent huge pages, numba's do not.)
