@@ -38,6 +38,8 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/theory.smk"
 include: "workflow/rules/packing.smk"
 include: "workflow/rules/impact.smk"
+include: "workflow/rules/variants.smk"
+include: "workflow/rules/calibration.smk"
 include: "workflow/rules/figures.smk"
 
 
@@ -47,4 +49,5 @@ rule all:
         THEORY_TARGETS,
         PACKING_TARGETS,
         IMPACT_TARGETS,
+        CALIBRATION_TARGETS,
         FIGURES_TARGETS,

@@ -17,7 +17,7 @@
 
 outdir: results_ci              # REDUCED run: outputs apart from results/
 seed: 20240626                  # packing RNG seed (replicate r uses seed + r)
-replicates: 1                   # packings per study (issue 8 ensembles)
+replicates: 2                   # REDUCED: two packings (seed, seed + 1) give the DEM spread
 velocities_m_s: [1, 2, 3, 4, 5] # impact velocities v0 (paper §3.2, Table 1)
 
 theory:
@@ -87,3 +87,25 @@ impact:                         # protocol step 4 (STUDY §3)
   free_flight_skip: true        # advance the free flight analytically to 1 mm above contact
   max_time_s: 0.05              # hard limit of simulated time after first contact
   rest_velocity_m_s: 0.005      # column "at rest": max ball speed below this
+
+calibration:                    # issue 8: Duncan-Chang a, b measured on the DEM column (not in the paper)
+  sigma3_Pa: [0, 5000, 20000]   # confining stresses of the virtual compression tests (0 = unconfined)
+  theory_sigma3_Pa: 0           # the test whose a, b give the calibrated theory curve (0: unconfined, as under impact)
+  platen_speed_m_s: 0.05        # strain control: platen speed (quasi-static check below)
+  rate_check_speed_factor: 2.0  # the theory's test is repeated at this multiple of the platen speed
+  rate_check_tolerance: 0.1     # ... and counts as quasi-static when q_peak, a, b change by at most this fraction
+  max_axial_strain: 0.05        # end of each test (the deviator levels off by ~2 % in these columns)
+  fit_strain_min: 0.005         # points with eps above this enter the fit (seating excluded)
+  local_damping: 0.7            # as in PFC's lab tests (quasi-static stage)
+  servo_gain: 0.5               # PFC servo alpha of the confining wall
+  servo_interval_steps: 20      # cycles between servo updates (and stop checks)
+  record_interval_steps: 200    # cycles between points of the stress-strain curve
+  max_consolidation_steps: 400000 # lateral stress brought to sigma3 within this many cycles
+
+sensitivity:                    # issue 8: `snakemake sensitivity`; each overlay is config/overlays/<name>.yaml
+  overlays: [kratio_ks_over_kn, emod_100kPa, impactor_flat, shearf_no_limit, bonds_x10, bonds_x100, bonds_x1000, bonds_x1000_no_strength]
+
+inverse:                        # issue 8: `snakemake inverse`: which bond strength / friction comes closest to Table 1
+  cb_tenf_N: [0.01, 0.1, 1.0, 10.0, 100.0] # bond tensile strengths of the sweep
+  fric: [0.02, 0.3]             # ball-ball friction coefficients of the sweep
+  cb_shearf_zero_means: no_limit # reading of cb_shearf_N = 0 in the sweep (no_strength breaks every bond at the first shear)

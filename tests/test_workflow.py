@@ -25,6 +25,7 @@ def tiny_study(outdir):
     cfg["settling"].update(max_steps=20000, rest_steps=2000)
     cfg["impact"].update(impactor_radius_mm=8.0, impactor_thickness_mm=6.0,
                          impactor_n_pebbles=150, drop_gap_mm=5.0, max_time_s=0.004)
+    cfg["calibration"].update(sigma3_Pa=[0, 5000], max_axial_strain=0.02, platen_speed_m_s=0.02)
     return cfg
 
 
@@ -145,3 +146,50 @@ def test_one_velocity_target_needs_nothing_else(study):
     assert planned_jobs(cfgfile, str(target)) == {"impact": 1}
     snakemake(cfgfile, str(target))
     assert target.is_file()
+
+
+def test_duncan_chang_calibration_of_the_column(study):
+    _, cfg, _ = study
+    out = Path(cfg["outdir"]) / "calibration"
+    dc = json.loads((out / "duncan_chang.json").read_text())
+    assert [t["sigma3_target_Pa"] for t in dc["tests"]] == [0.0, 5000.0]
+    confined = dc["tests"][1]
+    # the servo holds the confining stress during the loading
+    assert confined["sigma3_measured_mean_Pa"] == pytest.approx(5000.0, rel=0.1)
+    assert dc["theory"]["sigma3_Pa"] == 0.0 and dc["theory"]["rho_kg_m3"] == 1800.0
+    assert dc["theory"]["a_per_Pa"] is not None or dc["theory"]["note"]
+    assert len(dc["rate_checks"]) == 1
+    assert dc["units"]["a_per_Pa"] == "1/Pa" and "code_version" in dc
+    for t in ("s0Pa_main", "s5000Pa_main", "s0Pa_ratecheck"):
+        test = json.loads((out / "tests" / f"{t}.json").read_text())
+        assert test["curve"]["axial_strain"][-1] >= 0.02
+        assert test["column_sha256"] and test["units"]["sigma1_Pa"] == "Pa"
+    assert (out / "duncan_chang.png").stat().st_size > 0
+
+
+def test_replicates_are_independent_packings_in_the_table(study):
+    _, cfg, _ = study
+    out = Path(cfg["outdir"])
+    assert cfg["replicates"] == 2
+    import h5py
+    seeds = []
+    for p in (out / "packing" / "column.h5", out / "variants" / "rep1" / "packing" / "column.h5"):
+        with h5py.File(p, "r") as f:
+            seeds.append(int(f.attrs["seed"]))
+    assert seeds == [cfg["seed"], cfg["seed"] + 1]
+    frame = __import__("pandas").read_csv(out / "tables" / "comparison.csv")
+    assert list(frame["n_replicates"]) == [2] * len(cfg["velocities_m_s"])
+    assert "eps1_theory_calibrated" in frame.columns
+
+
+def test_sensitivity_and_inverse_targets_plan_every_variant(study):
+    _, cfg, cfgfile = study
+    from soilimpact.variants import canonical, packing_owner, study_variants
+    v = study_variants(cfg, REPO / "config" / "overlays")
+    runs = {c for n, c in canonical(v, cfg).items() if v[n]["kind"] != "replicate" and c}
+    packings = {packing_owner(v, cfg, n) for n in runs} - {""}
+    jobs = planned_jobs(cfgfile, "sensitivity", "inverse")
+    assert jobs["impact_variant"] == len(runs) * len(cfg["velocities_m_s"])
+    assert jobs["packing_variant"] == len(packings)
+    assert jobs["sensitivity_table"] == 1 and jobs["inverse_table"] == 1
+    assert "impact" not in jobs                  # the study's own runs are up to date

@@ -209,7 +209,8 @@ def check_consistency(cfg: Mapping) -> None:
 
     Raises ConfigError naming the key at fault (all problems at once).
     """
-    problems = _velocity_problems(cfg) + _column_problems(cfg["column"]) + _impact_problems(cfg)
+    problems = (_velocity_problems(cfg) + _column_problems(cfg["column"]) + _impact_problems(cfg)
+                + _calibration_problems(cfg["calibration"]))
     if problems:
         raise ConfigError(problems[0] if len(problems) == 1 else "inconsistent configuration:\n  " + "\n  ".join(problems))
 
@@ -282,6 +283,19 @@ def _impact_problems(cfg: Mapping) -> list[str]:
             f"radius {column['radius_mm']:g} mm; the impactor must cover the column end"
         ]
     return []
+
+
+def _calibration_problems(cal: Mapping) -> list[str]:
+    problems = []
+    if cal["theory_sigma3_Pa"] not in cal["sigma3_Pa"]:
+        problems.append(f"calibration.theory_sigma3_Pa: {cal['theory_sigma3_Pa']:g} Pa is not one of "
+                        f"calibration.sigma3_Pa {cal['sigma3_Pa']}")
+    if cal["fit_strain_min"] >= cal["max_axial_strain"]:
+        problems.append(f"calibration.fit_strain_min: {cal['fit_strain_min']:g} must be below "
+                        f"calibration.max_axial_strain {cal['max_axial_strain']:g}")
+    if cal["rate_check_speed_factor"] == 1:
+        problems.append("calibration.rate_check_speed_factor: 1 would repeat the same test; use e.g. 2")
+    return problems
 
 
 # -------------------------------------------------------------------- unit conversion

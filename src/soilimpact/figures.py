@@ -26,7 +26,7 @@ from matplotlib.patches import Circle
 
 from soilimpact import theory
 from soilimpact.plots import save_figure
-from soilimpact.results import note, value
+from soilimpact.results import by_velocity, ensemble, note, value
 
 _CMAP = "viridis"
 #: Fig. 4 panels' height / width (side view, close-up), for the layout of plot_fig4.
@@ -59,21 +59,27 @@ def column_length_mm(metrics_list: Sequence[dict], default_mm: float) -> float:
 
 def _missing_lines(metrics_list, keys) -> list[str]:
     lines = []
-    for m in metrics_list:
+    for v0, ms in by_velocity(metrics_list):
         for key, label in keys:
-            if value(m, key) is None:
-                lines.append(f"v0 = {m['v0_m_s']:g} m/s, {label}: not plotted ({note(m, key)})")
+            if all(value(m, key) is None for m in ms):
+                lines.append(f"v0 = {v0:g} m/s, {label}: not plotted ({note(ms[0], key)})")
     return lines
 
 
 def _theory_vs_dem(metrics_list, paper, si, v_max_m_s, *, column, dem_keys, ylabel, eq,
-                   title, reference=None, secondary=None):
+                   title, reference=None, secondary=None, calibrated=None,
+                   calibrated_note=None):
     """Two panels (paper convention, SI): the Eq. curve, its values at the DEM velocities,
-    and the DEM points of ``dem_keys`` [(metrics key, label, marker, filled)]."""
+    and the DEM points of ``dem_keys`` [(metrics key, label, marker, filled)], each the mean
+    over the replicates with an error bar of one standard deviation (when there are two
+    or more). The SI panel also has the curve with a, b measured on the DEM material
+    (``calibrated``: {"a", "b", "rho"}), or says why there is none."""
     fig = _figure((11, 5.2))
     axes = fig.subplots(1, 2)
-    v_dem = np.array([float(m["v0_m_s"]) for m in metrics_list])
+    groups = by_velocity(metrics_list)
+    v_dem = np.array([v for v, _ in groups])
     v_max = max(v_max_m_s, float(v_dem.max()) if v_dem.size else 0.0)
+    n_rep = max((len(ms) for _, ms in groups), default=0)
     for ax, (convention, label) in zip(axes, _CONVENTIONS):
         p = paper if convention == "paper" else si
         curves = theory.theory_curves(p["a"], p["b"], p["rho"], v_max, convention)
@@ -83,14 +89,26 @@ def _theory_vs_dem(metrics_list, paper, si, v_max_m_s, *, column, dem_keys, ylab
             points = theory.table1(p["a"], p["b"], p["rho"], v_dem, convention)
             ax.plot(points["v0_m_s"], points[column], "o", color="C0", mfc="white", ms=5,
                     label=f"Eq. {eq} at the DEM velocities")
+        if convention == "si" and calibrated is not None:
+            cal = theory.theory_curves(calibrated["a"], calibrated["b"], calibrated["rho"],
+                                       v_max, "si")
+            ax.plot(cal["v0_m_s"], cal[column], color="C5", ls="-.",
+                    label=f"theory, Eq. {eq}, a = {calibrated['a']:.3g} 1/Pa, "
+                          f"b = {calibrated['b']:.3g} 1/Pa\nmeasured on the DEM material")
         for k, (key, dem_label, marker, filled) in enumerate(dem_keys):
-            pairs = [(float(m["v0_m_s"]), value(m, key)) for m in metrics_list]
-            pairs = [(v, y) for v, y in pairs if y is not None]
-            if pairs:
-                v, y = np.array(pairs).T
+            pts = [(v, *ensemble(ms, key)) for v, ms in groups]
+            pts = [(v, mu, sd) for v, mu, sd, n in pts if mu is not None]
+            if pts:
+                v = np.array([t[0] for t in pts])
+                y = np.array([t[1] for t in pts])
+                err = np.array([t[2] if t[2] is not None else np.nan for t in pts])
                 colour = f"C{k + 1}"
-                ax.plot(v, y, marker, color=colour, mfc=colour if filled else "white", ms=7,
-                        ls="-" if filled else ":", lw=0.8, label=dem_label)
+                has_err = np.isfinite(err).any()
+                ax.errorbar(v, y, yerr=np.nan_to_num(err) if has_err else None, fmt=marker,
+                            color=colour, mfc=colour if filled else "white", ms=7,
+                            ls="-" if filled else ":", lw=0.8, capsize=3,
+                            label=dem_label + (f" (mean ± s.d., {n_rep} packings)"
+                                               if has_err else ""))
         if reference is not None:
             ax.axhline(reference, color="0.5", ls="--", lw=0.8)
         ax.set_xlim(0, v_max)
@@ -98,11 +116,14 @@ def _theory_vs_dem(metrics_list, paper, si, v_max_m_s, *, column, dem_keys, ylab
         ax.set_ylabel(ylabel)
         ax.set_title(f"Eq. {eq}, {label}\n{_parameter_text(convention, p)}", fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
+        ax.legend(fontsize=7, loc="best")
         if secondary is not None:
             functions, sec_label = secondary
             ax.secondary_yaxis("right", functions=functions).set_ylabel(sec_label)
     missing = _missing_lines(metrics_list, [(key, lab) for key, lab, _, _ in dem_keys])
+    if calibrated is None:
+        missing.append(f"no theory curve with a, b measured on the DEM material: "
+                       f"{calibrated_note or 'no calibration given'}")
     if missing:
         fig.text(0.01, 0.0, "\n".join(missing), fontsize=7, va="bottom", color="C3")
         fig.get_layout_engine().set(rect=(0, 0.03 * len(missing), 1, 1 - 0.03 * len(missing)))
@@ -110,38 +131,51 @@ def _theory_vs_dem(metrics_list, paper, si, v_max_m_s, *, column, dem_keys, ylab
     return fig
 
 
-def plot_fig5(metrics_list, paper, si, v_max_m_s, length_mm, png_path, pdf_path) -> None:
-    """Fig. 5: |eps1| against v0, Eq. 12 (both conventions) and the DEM (see module doc).
+#: DEM values at the end of a run stopped at max_time_s while the impactor still moved
+_AT_END = "DEM at the end of a run stopped at max_time_s, impactor still moving"
 
-    metrics_list: the metrics dicts (results.load_metrics); paper, si: {"a", "b", "rho"};
-    length_mm: L0 for the mm axis when the metrics carry no ``column_length_mm``.
+
+def plot_fig5(metrics_list, paper, si, v_max_m_s, length_mm, png_path, pdf_path,
+              calibrated=None, calibrated_note=None) -> None:
+    """Fig. 5: |eps1| against v0, Eq. 12 (both conventions, and with the calibrated a, b)
+    and the DEM (see module doc).
+
+    metrics_list: the metrics dicts (results.load_metrics) of every replicate; paper, si:
+    {"a", "b", "rho"}; length_mm: L0 for the mm axis when the metrics carry no
+    ``column_length_mm``; calibrated: {"a", "b", "rho"} (SI) or None with calibrated_note.
     """
     L0 = column_length_mm(metrics_list, length_mm)
     fig = _theory_vs_dem(
         metrics_list, paper, si, v_max_m_s, column="eps1", eq=12,
         dem_keys=[("eps1", "DEM, at the impactor's zero-velocity instant", "o", True),
-                  ("eps1_residual", "DEM, residual (after separation)", "s", False)],
+                  ("eps1_residual", "DEM, residual (after separation)", "s", False),
+                  ("eps1_at_end", _AT_END + " (eps1 at zero velocity is larger)", "^", False)],
         ylabel="axial plastic strain |ε₁| = (L₀ − L)/L₀",
         title="Fig. 5 - axial plastic strain of the soil column: Duncan-Chang theory (Eq. 12) "
               "against DEM,\nin the paper's convention (left) and in consistent SI (right); "
               "note the different strain scales",
         secondary=((lambda e: e * L0, lambda mm: mm / L0),
                    f"axial deformation ε₁·L₀ (mm), L₀ = {L0:.1f} mm"),
+        calibrated=calibrated, calibrated_note=calibrated_note,
     )
     save_figure(fig, png_path, pdf_path)
 
 
-def plot_fig6(metrics_list, paper, si, v_max_m_s, png_path, pdf_path) -> None:
-    """Fig. 6: d0/d against v0, Eq. 17 (both conventions) and the DEM (see module doc)."""
+def plot_fig6(metrics_list, paper, si, v_max_m_s, png_path, pdf_path, calibrated=None,
+              calibrated_note=None) -> None:
+    """Fig. 6: d0/d against v0, Eq. 17 (both conventions, and with the calibrated a, b)
+    and the DEM (see module doc)."""
     fig = _theory_vs_dem(
         metrics_list, paper, si, v_max_m_s, column="d0_over_d", eq=17,
         dem_keys=[("d0_over_d", "DEM, at the impactor's zero-velocity instant", "o", True),
-                  ("d0_over_d_residual", "DEM, residual (after separation)", "s", False)],
+                  ("d0_over_d_residual", "DEM, residual (after separation)", "s", False),
+                  ("d0_over_d_at_end", _AT_END + " (d0/d at zero velocity is smaller)", "v",
+                   False)],
         ylabel="end diameter ratio d₀/d (1 = no bulge)",
         title="Fig. 6 - lateral deformation of the impacted end: Duncan-Chang theory (Eq. 17) "
               "against DEM,\nin the paper's convention (left) and in consistent SI (right); "
               "note the different scales",
-        reference=1.0,
+        reference=1.0, calibrated=calibrated, calibrated_note=calibrated_note,
     )
     save_figure(fig, png_path, pdf_path)
 
@@ -287,4 +321,72 @@ def plot_fig4(snapshots: Sequence[dict | None], metrics_list: Sequence[dict], pn
     fig.suptitle("Fig. 4 - deformed soil column at each impact velocity (DEM): side view, "
                  "impacted end, top view\ndashed: initial outline d₀; red: measured "
                  "diameter profile d(z) and end diameter d; grey: impactor face", fontsize=10)
+    save_figure(fig, png_path, pdf_path)
+
+
+# ------------------------------------------------------------------ calibration (issue 8)
+def plot_calibration(tests: Sequence[dict], result: Mapping, png_path, pdf_path,
+                     rate_tests: Sequence[dict] = ()) -> None:
+    """The virtual compression tests and their Duncan-Chang fits (calibration.py).
+
+    Left: deviator stress q = sigma1 - sigma3 against axial strain, each test with its
+    fitted hyperbola q = eps/(a + b eps). Right: the transformed form eps/q against eps with
+    the fitted line a + b eps and R^2. A test without a fit is listed with the reason.
+    """
+    from soilimpact.calibration import hyperbola
+
+    fig = _figure((11, 5.0))
+    ax_q, ax_t = fig.subplots(1, 2)
+    fits = {r["sigma3_target_Pa"]: r for r in result["tests"]}
+    notes = []
+    for k, t in enumerate(sorted(tests, key=lambda t: t["sigma3_target_Pa"])):
+        s3 = t["sigma3_target_Pa"]
+        c = t["curve"]
+        eps = np.asarray(c["axial_strain"], float)
+        q = np.asarray(c["deviator_Pa"], float)
+        colour = f"C{k}"
+        label = "unconfined" if s3 == 0 else f"σ₃ = {s3 / 1e3:g} kPa"
+        ax_q.plot(eps, q / 1e3, color=colour, lw=0.8, label=f"DEM, {label}")
+        fit = fits.get(s3, {})
+        if fit.get("a_per_Pa") is not None:
+            lo, hi = fit["fit_strain_range"]
+            e = np.linspace(max(lo, 1e-6), hi, 200)
+            ax_q.plot(e, hyperbola(e, fit["a_per_Pa"], fit["b_per_Pa"]) / 1e3, "--",
+                      color=colour, lw=1.2,
+                      label=f"fit: a = {fit['a_per_MPa']:.3g}, b = {fit['b_per_MPa']:.3g} 1/MPa")
+            sel = (eps > lo) & (eps <= hi) & (q > 0)
+            ax_t.plot(eps[sel], eps[sel] / q[sel] * 1e6, ".", ms=2, color=colour,
+                      label=f"DEM, {label}")
+            ax_t.plot(e, (fit["a_per_Pa"] + fit["b_per_Pa"] * e) * 1e6, "-", color=colour,
+                      lw=1.0, label=f"a + b ε, R² = {fit['r2']:.3f}")
+        else:
+            notes.append(f"{label}: no Duncan-Chang fit ({fit.get('note')})")
+    for t in rate_tests:
+        c = t["curve"]
+        s3 = t["sigma3_target_Pa"]
+        ax_q.plot(c["axial_strain"], np.asarray(c["deviator_Pa"], float) / 1e3, color="0.4",
+                  lw=0.6, ls=":", label=f"rate check, σ₃ = {s3 / 1e3:g} kPa, platen "
+                                        f"{t['platen_speed_m_s']:g} m/s")
+    for chk in result.get("rate_checks", []):
+        if chk.get("quasi_static") is False:
+            notes.append(f"rate check at σ₃ = {chk['sigma3_target_Pa']:g} Pa: {chk['note']}")
+    ax_q.axhline(0.0, color="0.5", lw=0.6)
+    ax_q.set_xlabel("axial strain ε = (H₀ − H)/H₀")
+    ax_q.set_ylabel("deviator stress σ₁ − σ₃ (kPa)")
+    ax_q.set_title("virtual compression tests of the settled column", fontsize=9)
+    ax_t.set_xlabel("axial strain ε")
+    ax_t.set_ylabel("ε / (σ₁ − σ₃)  (1/MPa)")
+    ax_t.set_title("transformed form ε/(σ₁ − σ₃) = a + b ε (Duncan & Chang 1970)", fontsize=9)
+    for ax in (ax_q, ax_t):
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="best")
+    th = result["theory"]
+    chosen = (f"theory evaluated with the σ₃ = {th['sigma3_Pa']:g} Pa fit: "
+              f"a = {th['a_per_Pa']:.3g} 1/Pa, b = {th['b_per_Pa']:.3g} 1/Pa"
+              if th.get("a_per_Pa") is not None else f"no calibrated theory: {th.get('note')}")
+    lines = [chosen] + notes
+    fig.text(0.01, 0.0, "\n".join(lines), fontsize=7, va="bottom", color="C3" if notes else "k")
+    fig.get_layout_engine().set(rect=(0, 0.035 * len(lines), 1, 1 - 0.035 * len(lines)))
+    fig.suptitle("Duncan-Chang a, b measured on the study's DEM material", fontsize=10)
     save_figure(fig, png_path, pdf_path)

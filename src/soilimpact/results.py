@@ -103,3 +103,23 @@ def read_snapshot(path, labels: Sequence[str] = SNAPSHOT_PREFERENCE) -> dict | N
                 "pos_m": pos[column], "radius_m": radius[column],
                 "displacement_m": disp[column], "impactor_bottom_z_m": face,
                 "path": str(Path(path))}
+
+
+def by_velocity(metrics_list: Iterable[dict]) -> list[tuple[float, list[dict]]]:
+    """The metrics of all replicates grouped by ``v0_m_s``: [(v0, [metrics, ...])], by v0;
+    within a velocity in the order given (replicate 0 first)."""
+    groups: dict[float, list[dict]] = {}
+    for m in metrics_list:
+        groups.setdefault(float(m["v0_m_s"]), []).append(m)
+    return sorted(groups.items())
+
+
+def ensemble(ms: Sequence[dict], key: str) -> tuple[float | None, float | None, int]:
+    """(mean, sample standard deviation, n) of ``key`` over the replicates where it is
+    defined; the deviation is None below two values, everything None at none."""
+    xs = [x for x in (value(m, key) for m in ms) if x is not None]
+    if not xs:
+        return None, None, 0
+    mean = float(np.mean(xs))
+    std = float(np.std(xs, ddof=1)) if len(xs) > 1 else None
+    return mean, std, len(xs)

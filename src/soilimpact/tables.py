@@ -15,7 +15,7 @@ import pandas as pd
 
 from soilimpact import code_version, theory
 from soilimpact.atomic import atomic_write
-from soilimpact.results import note, value
+from soilimpact.results import by_velocity, ensemble, note, value
 
 _V0_FORMAT = {"v0_m_s": "{:g}"}
 
@@ -115,6 +115,21 @@ COMPARISON_COLUMNS = {
     "d_theory_si_mm": "d0_mm / d0_over_d_theory_si, mm",
     "n_splashed": "DEM balls outside the main cluster, final state",
     "splashed_mass_fraction": "their mass / column mass",
+    "n_replicates": "packings (replicates) run at this velocity; DEM values are their mean",
+    "eps1_dem_std": "sample standard deviation of eps1_dem over the replicates",
+    "d0_over_d_dem_std": "sample standard deviation of d0_over_d_dem over the replicates",
+    "eps1_dem_at_end": "DEM eps1 at the end of a run stopped at impact.max_time_s with the "
+                       "impactor still moving down (a lower bound of eps1 at zero velocity)",
+    "eps1_dem_at_end_std": "its standard deviation over the replicates",
+    "d0_over_d_dem_at_end": "DEM d0/d at the end of such a run (an upper bound of d0/d at zero "
+                            "velocity)",
+    "d0_over_d_dem_at_end_std": "its standard deviation over the replicates",
+    "eps1_theory_calibrated": "Eq. 12, consistent SI, with a, b measured on the DEM material "
+                              "(calibration/duncan_chang.json)",
+    "eps1_diff_calibrated": "eps1_dem - eps1_theory_calibrated",
+    "axial_theory_calibrated_mm": "eps1_theory_calibrated * L0, mm",
+    "d0_over_d_theory_calibrated": "Eq. 17, consistent SI, calibrated a, b",
+    "d0_over_d_diff_calibrated": "d0_over_d_dem - d0_over_d_theory_calibrated",
 }
 
 
@@ -123,23 +138,33 @@ def _num(x):
 
 
 def comparison_frame(metrics_list: Sequence[Mapping], paper: Mapping[str, float],
-                     si: Mapping[str, float], length_mm: float) -> pd.DataFrame:
-    """Theory (both conventions) against the DEM, one row per velocity (COMPARISON_COLUMNS).
+                     si: Mapping[str, float], length_mm: float,
+                     calibrated: Mapping[str, float] | None = None) -> pd.DataFrame:
+    """Theory (both conventions, and with the calibrated a, b) against the DEM, one row per
+    velocity (COMPARISON_COLUMNS).
 
-    metrics_list: metrics.json dicts (results.load_metrics); a null DEM value gives NaN
-    and so do the differences built on it. length_mm: the config's column length, the L0
-    of a velocity whose metrics carry no ``column_length_mm``.
+    metrics_list: metrics.json dicts (results.load_metrics) of every replicate; the DEM
+    values of a velocity are the mean over the replicates where they are defined, with
+    their standard deviation. A null DEM value gives NaN and so do the differences built
+    on it. length_mm: the config's column length, the L0 of a velocity whose metrics carry
+    no ``column_length_mm``. calibrated: {"a", "b", "rho"} in SI, or None (NaN columns).
     """
     rows = []
-    for m in metrics_list:
-        v0 = float(m["v0_m_s"])
-        L0 = value(m, "column_length_mm") or float(length_mm)
-        th = {c: (theory.axial_strain(v0, p["a"], p["b"], p["rho"], c),
-                  theory.end_diameter_ratio(v0, p["a"], p["b"], p["rho"], c))
-              for c, p in (("paper", paper), ("si", si))}
-        dem = {k: _num(value(m, k)) for k in _DEM_KEYS}
-        d0 = _num(value(m, "d0_mm"))
-        n_spl = m.get("n_splashed")
+    for v0, ms in by_velocity(metrics_list):
+        L0 = ensemble(ms, "column_length_mm")[0] or float(length_mm)
+        conventions = [("paper", paper, "paper"), ("si", si, "si")]
+        if calibrated is not None:
+            conventions.append(("calibrated", calibrated, "si"))
+        th = {name: (theory.axial_strain(v0, p["a"], p["b"], p["rho"], c),
+                     theory.end_diameter_ratio(v0, p["a"], p["b"], p["rho"], c))
+              for name, p, c in conventions}
+        th.setdefault("calibrated", (float("nan"), float("nan")))
+        dem = {k: _num(ensemble(ms, k)[0]) for k in _DEM_KEYS}
+        std = {k: _num(ensemble(ms, k)[1]) for k in ("eps1", "d0_over_d", "eps1_at_end",
+                                                      "d0_over_d_at_end")}
+        at_end = {k: _num(ensemble(ms, k)[0]) for k in ("eps1_at_end", "d0_over_d_at_end")}
+        d0 = _num(ensemble(ms, "d0_mm")[0])
+        n_spl = ensemble(ms, "n_splashed")[0]
         rows.append({
             "v0_m_s": v0, "L0_mm": L0,
             "eps1_theory_paper": th["paper"][0], "eps1_theory_si": th["si"][0],
@@ -157,8 +182,18 @@ def comparison_frame(metrics_list: Sequence[Mapping], paper: Mapping[str, float]
             "d0_over_d_diff_si": dem["d0_over_d"] - th["si"][1],
             "d0_mm": d0, "d_dem_mm": dem["d_mm"],
             "d_theory_paper_mm": d0 / th["paper"][1], "d_theory_si_mm": d0 / th["si"][1],
-            "n_splashed": pd.NA if n_spl is None else int(n_spl),
-            "splashed_mass_fraction": _num(value(m, "splashed_mass_fraction")),
+            "n_splashed": pd.NA if n_spl is None else int(round(n_spl)),
+            "splashed_mass_fraction": _num(ensemble(ms, "splashed_mass_fraction")[0]),
+            "n_replicates": len(ms),
+            "eps1_dem_std": std["eps1"], "d0_over_d_dem_std": std["d0_over_d"],
+            "eps1_dem_at_end": at_end["eps1_at_end"], "eps1_dem_at_end_std": std["eps1_at_end"],
+            "d0_over_d_dem_at_end": at_end["d0_over_d_at_end"],
+            "d0_over_d_dem_at_end_std": std["d0_over_d_at_end"],
+            "eps1_theory_calibrated": th["calibrated"][0],
+            "eps1_diff_calibrated": dem["eps1"] - th["calibrated"][0],
+            "axial_theory_calibrated_mm": th["calibrated"][0] * L0,
+            "d0_over_d_theory_calibrated": th["calibrated"][1],
+            "d0_over_d_diff_calibrated": dem["d0_over_d"] - th["calibrated"][1],
         })
     frame = pd.DataFrame(rows, columns=list(COMPARISON_COLUMNS))
     frame["n_splashed"] = frame["n_splashed"].astype("Int64")
@@ -167,8 +202,9 @@ def comparison_frame(metrics_list: Sequence[Mapping], paper: Mapping[str, float]
 
 def undefined_notes(metrics_list: Sequence[Mapping], keys: Mapping[str, str] = _DEM_KEYS) -> list[str]:
     """One line per null DEM value: velocity, what, and the metrics' reason."""
-    return [f"v0 = {m['v0_m_s']:g} m/s: {label} undefined: {note(m, key)}"
-            for m in metrics_list for key, label in keys.items() if value(m, key) is None]
+    lines = [f"v0 = {m['v0_m_s']:g} m/s: {label} undefined: {note(m, key)}"
+             for m in metrics_list for key, label in keys.items() if value(m, key) is None]
+    return list(dict.fromkeys(lines))     # one line per reason, whatever the replicates
 
 
 def check_table1(table1: pd.DataFrame, paper: Mapping[str, float]) -> None:
@@ -182,18 +218,22 @@ def check_table1(table1: pd.DataFrame, paper: Mapping[str, float]) -> None:
 
 _COMPARISON_SECTIONS = (
     ("Axial plastic strain |eps1| (Eq. 12)",
-     ["v0_m_s", "eps1_theory_paper", "eps1_theory_si", "eps1_dem", "eps1_dem_residual",
-      "eps1_diff_paper", "eps1_diff_si"]),
+     ["v0_m_s", "eps1_theory_paper", "eps1_theory_si", "eps1_theory_calibrated", "n_replicates",
+      "eps1_dem", "eps1_dem_std", "eps1_dem_residual", "eps1_dem_at_end", "eps1_dem_at_end_std",
+      "eps1_diff_paper", "eps1_diff_si", "eps1_diff_calibrated"]),
     ("Axial deformation in mm (theory: eps1 * L0; the paper quotes a 4.2 mm gap at 2 m/s)",
-     ["v0_m_s", "L0_mm", "axial_theory_paper_mm", "axial_theory_si_mm", "axial_dem_mm",
+     ["v0_m_s", "L0_mm", "axial_theory_paper_mm", "axial_theory_si_mm",
+      "axial_theory_calibrated_mm", "axial_dem_mm",
       "axial_dem_residual_mm", "axial_diff_paper_mm", "axial_diff_si_mm"]),
     ("End diameter ratio d0/d (Eq. 17)",
-     ["v0_m_s", "d0_over_d_theory_paper", "d0_over_d_theory_si", "d0_over_d_dem",
-      "d0_over_d_dem_residual", "d0_over_d_diff_paper", "d0_over_d_diff_si", "d0_mm",
+     ["v0_m_s", "d0_over_d_theory_paper", "d0_over_d_theory_si", "d0_over_d_theory_calibrated",
+      "d0_over_d_dem", "d0_over_d_dem_std", "d0_over_d_dem_residual", "d0_over_d_dem_at_end",
+      "d0_over_d_dem_at_end_std", "d0_over_d_diff_paper", "d0_over_d_diff_si",
+      "d0_over_d_diff_calibrated", "d0_mm",
       "d_dem_mm", "d_theory_paper_mm", "d_theory_si_mm", "n_splashed", "splashed_mass_fraction"]),
 )
 
-_COMPARISON_FORMATS = {"v0_m_s": "{:g}", "L0_mm": "{:.2f}", "d0_mm": "{:.2f}", "d_dem_mm": "{:.2f}",
+_COMPARISON_FORMATS = {"v0_m_s": "{:g}", "n_replicates": "{:d}", "L0_mm": "{:.2f}", "d0_mm": "{:.2f}", "d_dem_mm": "{:.2f}",
                        "d_theory_paper_mm": "{:.2f}", "d_theory_si_mm": "{:.2f}"}
 
 
@@ -203,7 +243,9 @@ def _display(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def write_comparison(csv_path, md_path, html_path, metrics_list, paper, si, length_mm,
-                     table1: pd.DataFrame | None = None) -> pd.DataFrame:
+                     table1: pd.DataFrame | None = None,
+                     calibrated: Mapping[str, float] | None = None,
+                     calibrated_note: str | None = None) -> pd.DataFrame:
     """tables/comparison.csv (+ .md and .html twins): theory against DEM per velocity.
 
     CSV: COMPARISON_COLUMNS, full precision, undefined values empty. The Markdown and HTML
@@ -213,15 +255,20 @@ def write_comparison(csv_path, md_path, html_path, metrics_list, paper, si, leng
     """
     if table1 is not None:
         check_table1(table1, paper)
-    frame = comparison_frame(metrics_list, paper, si, length_mm)
+    frame = comparison_frame(metrics_list, paper, si, length_mm, calibrated)
     with atomic_write(csv_path) as handle:
         frame.to_csv(handle, index=False, float_format="%.10g", lineterminator="\n")
     notes = undefined_notes(metrics_list)
     intro = (f"DEM against the Duncan-Chang theory in both readings of its units: paper convention "
              f"(a = {paper['a']:g}, b = {paper['b']:g}, rho = {paper['rho']:g} as bare numbers) and "
              f"consistent SI (a = {si['a']:.3g} 1/Pa, b = {si['b']:.3g} 1/Pa, rho = {si['rho']:g} "
-             "kg/m^3). Differences are DEM - theory at the impactor's zero-velocity instant; "
-             "n/a = undefined (reason below).")
+             "kg/m^3), and in SI with a, b measured on the DEM material by virtual compression "
+             + (f"tests (a = {calibrated['a']:.3g} 1/Pa, b = {calibrated['b']:.3g} 1/Pa, rho = "
+                f"{calibrated['rho']:g} kg/m^3)" if calibrated is not None else
+                f"tests (none: {calibrated_note or 'no calibration given'})")
+             + ". DEM values are means over the replicates (packing seeds), with their sample "
+             "standard deviation. Differences are DEM - theory at the impactor's zero-velocity "
+             "instant; n/a = undefined (reason below).")
     md = ["# Theory against DEM, per impact velocity\n", intro + "\n"]
     html = [f"<h1>Theory against DEM, per impact velocity</h1><p>{escape(intro)}</p>"]
     for title, cols in _COMPARISON_SECTIONS:

@@ -8,6 +8,8 @@
 from soilimpact.config import nominal_radii_mm
 
 FIG_METRICS = expand(out("impact/v{v}/metrics.json"), v=VELS)
+# every replicate (variants.smk), replicate 0 first: Figs. 5-6 and the comparison table
+FIG_ENSEMBLE = ENSEMBLE_METRICS
 FIG_RUNS = expand(out("impact/v{v}/run.h5"), v=VELS)
 FIG_THEORY = out("theory/table1.csv")
 # nominal mean ball diameter (mm): the mushroom rule's D when metrics carry no slab_mm
@@ -44,7 +46,8 @@ rule fig4:
 
 rule fig5:
     input:
-        metrics=FIG_METRICS,
+        metrics=FIG_ENSEMBLE,
+        calibration=CAL_JSON,
         theory=FIG_THEORY,
     output:
         png=report(out("figures/fig5_axial.png"), caption="../report/fig5.rst",
@@ -68,7 +71,8 @@ rule fig5:
 
 rule fig6:
     input:
-        metrics=FIG_METRICS,
+        metrics=FIG_ENSEMBLE,
+        calibration=CAL_JSON,
         theory=FIG_THEORY,
     output:
         png=report(out("figures/fig6_lateral.png"), caption="../report/fig6.rst",
@@ -91,7 +95,8 @@ rule fig6:
 
 rule comparison:
     input:
-        metrics=FIG_METRICS,
+        metrics=FIG_ENSEMBLE,
+        calibration=CAL_JSON,
         theory=FIG_THEORY,
     output:
         csv=report(out("tables/comparison.csv"), caption="../report/comparison_csv.rst",

@@ -13,7 +13,8 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 title: soilimpact study configuration
 type: object
 additionalProperties: false
-required: [outdir, seed, replicates, velocities_m_s, theory, column, material, dem, settling, impact]
+required: [outdir, seed, replicates, velocities_m_s, theory, column, material, dem, settling, impact,
+           calibration, sensitivity, inverse]
 
 $defs:
   positive_number: {type: number, exclusiveMinimum: 0}
@@ -258,3 +259,96 @@ properties:
       rest_velocity_m_s:
         description: The column counts as at rest when its fastest ball is slower than this, in m/s; > 0.
         $ref: "#/$defs/positive_number"
+
+  calibration:
+    description: Issue 8, virtual compression tests of the settled column and the Duncan-Chang fit eps/(sigma1-sigma3) = a + b eps (soilimpact.calibration; not in the paper).
+    type: object
+    additionalProperties: false
+    required: [sigma3_Pa, theory_sigma3_Pa, platen_speed_m_s, rate_check_speed_factor, rate_check_tolerance,
+               max_axial_strain, fit_strain_min, local_damping, servo_gain, servo_interval_steps,
+               record_interval_steps, max_consolidation_steps]
+    properties:
+      sigma3_Pa:
+        description: Confining stresses of the tests in Pa, distinct, each >= 0 (0 = unconfined compression).
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          $ref: "#/$defs/nonnegative_number"
+      theory_sigma3_Pa:
+        description: The confining stress (one of sigma3_Pa) whose fitted a, b give the calibrated theory curve, Pa; 0 = unconfined, the impact's state.
+        $ref: "#/$defs/nonnegative_number"
+      platen_speed_m_s:
+        description: Speed of the loading platen in m/s (strain control); > 0.
+        $ref: "#/$defs/positive_number"
+      rate_check_speed_factor:
+        description: The theory's test is repeated at this multiple of platen_speed_m_s to check it is quasi-static; > 0 and not 1.
+        $ref: "#/$defs/positive_number"
+      rate_check_tolerance:
+        description: Largest relative change of q_peak, a and b between the two speeds for the test to count as quasi-static; > 0.
+        $ref: "#/$defs/positive_number"
+      max_axial_strain:
+        description: Axial strain at which each test ends (dimensionless), in (0, 0.5].
+        type: number
+        exclusiveMinimum: 0
+        maximum: 0.5
+      fit_strain_min:
+        description: Only points with a larger axial strain enter the fit (seating excluded); >= 0 and below max_axial_strain.
+        $ref: "#/$defs/nonnegative_number"
+      local_damping:
+        description: PFC local damping of the balls during the tests (quasi-static, as in PFC lab tests), in [0, 1).
+        type: number
+        minimum: 0
+        exclusiveMaximum: 1
+      servo_gain:
+        description: PFC servo factor alpha of the confining wall, in (0, 1].
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+      servo_interval_steps:
+        description: Cycles between servo updates and stop checks, integer >= 1.
+        $ref: "#/$defs/positive_integer"
+      record_interval_steps:
+        description: Cycles between recorded points of the stress-strain curve, integer >= 1.
+        $ref: "#/$defs/positive_integer"
+      max_consolidation_steps:
+        description: The confining stress must settle at sigma3 within this many cycles, else the test stops with an error; integer >= 1.
+        $ref: "#/$defs/positive_integer"
+
+  sensitivity:
+    description: Issue 8, the sensitivity target (`snakemake sensitivity`) over the ambiguous readings of STUDY §2.
+    type: object
+    additionalProperties: false
+    required: [overlays]
+    properties:
+      overlays:
+        description: Names of config overlays, each the file config/overlays/<name>.yaml (keys to change, plus a description); distinct.
+        type: array
+        uniqueItems: true
+        items:
+          type: string
+          pattern: "^[A-Za-z0-9_]+$"
+
+  inverse:
+    description: Issue 8, the inverse sweep (`snakemake inverse`) over bond strength and friction against Table 1.
+    type: object
+    additionalProperties: false
+    required: [cb_tenf_N, fric, cb_shearf_zero_means]
+    properties:
+      cb_tenf_N:
+        description: Bond tensile strengths of the sweep in N, each > 0, distinct.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          $ref: "#/$defs/positive_number"
+      fric:
+        description: Ball-ball friction coefficients of the sweep, each >= 0, distinct.
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items:
+          $ref: "#/$defs/nonnegative_number"
+      cb_shearf_zero_means:
+        description: Reading of cb_shearf_N = 0 in the sweep (see material.cb_shearf_zero_means).
+        enum: [no_strength, no_limit]

@@ -1,13 +1,16 @@
 # Rule comparison: theory (both conventions) against DEM per velocity -> tables/comparison.*
 import pandas as pd
 
+from soilimpact.calibration import calibrated_params
 from soilimpact.results import load_metrics
 from soilimpact.rulelog import rule_log
 from soilimpact.tables import write_comparison
 
 with rule_log(snakemake.log[0]) as log:
+    calibrated, why = calibrated_params(snakemake.input.calibration)
     frame = write_comparison(snakemake.output.csv, snakemake.output.md, snakemake.output.html,
                              load_metrics(snakemake.input.metrics), snakemake.params.paper,
                              snakemake.params.si, snakemake.params.length_mm,
-                             table1=pd.read_csv(snakemake.input.theory))
+                             table1=pd.read_csv(snakemake.input.theory),
+                             calibrated=calibrated, calibrated_note=why)
     log.info("comparison:\n%s", frame.to_string(index=False))

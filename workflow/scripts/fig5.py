@@ -1,6 +1,7 @@
 # Rule fig5: axial plastic strain against v0, Eq. 12 (both conventions) and DEM.
 import pandas as pd
 
+from soilimpact.calibration import calibrated_params
 from soilimpact.figures import plot_fig5
 from soilimpact.results import load_metrics
 from soilimpact.rulelog import rule_log
@@ -8,6 +9,8 @@ from soilimpact.tables import check_table1
 
 with rule_log(snakemake.log[0]):
     check_table1(pd.read_csv(snakemake.input.theory), snakemake.params.paper)
+    calibrated, why = calibrated_params(snakemake.input.calibration)
     plot_fig5(load_metrics(snakemake.input.metrics), snakemake.params.paper, snakemake.params.si,
               snakemake.params.v_max_m_s, snakemake.params.length_mm,
-              snakemake.output.png, snakemake.output.pdf)
+              snakemake.output.png, snakemake.output.pdf,
+              calibrated=calibrated, calibrated_note=why)

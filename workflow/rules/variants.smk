@@ -1,0 +1,126 @@
+# Study variants (issue 8; soilimpact.variants): replicate packings, the sensitivity
+# overlays of STUDY §2 and the inverse sweep, each the study's own packing and impact rules
+# on a merged config, under variants/<name>/. Include after packing.smk and impact.smk.
+# Targets: the replicates feed the figures and the comparison table (rule all);
+# `snakemake sensitivity` and `snakemake inverse` run the others.
+
+import re
+
+from soilimpact.variants import STUDY, canonical, packing_config, packing_owner, study_variants
+
+VARIANTS = study_variants(config, os.path.join(workflow.basedir, "config", "overlays"))
+# a variant with the same packing and impact inputs as another (or the study) uses its runs
+CANONICAL = canonical(VARIANTS, config)
+RUN_VARIANTS = sorted({c for c in CANONICAL.values() if c != STUDY})
+
+
+def variant_dir(name):
+    return "" if name == STUDY else f"variants/{name}/"
+
+
+def variant_column(name):
+    return out(variant_dir(packing_owner(VARIANTS, config, name)) + "packing/column.h5")
+
+
+def variant_metrics(name, v):
+    """metrics.json of velocity v (`{:g}` name) of a variant (or STUDY), after aliasing."""
+    return out(variant_dir(STUDY if name == STUDY else CANONICAL[name])
+               + f"impact/v{v}/metrics.json")
+
+
+REPLICATES = [STUDY] + [f"rep{r}" for r in range(1, config["replicates"])]
+# every replicate's metrics, replicate 0 (the study) first: the figures' and tables' DEM
+ENSEMBLE_METRICS = [variant_metrics(r, v) for r in REPLICATES for v in VELS]
+SENSITIVITY = [n for n, v in VARIANTS.items() if v["kind"] == "sensitivity"]
+INVERSE = [n for n, v in VARIANTS.items() if v["kind"] == "inverse"]
+
+wildcard_constraints:
+    # only the names of this config's variants (never matches when there are none)
+    variant="|".join(re.escape(n) for n in RUN_VARIANTS) or r"(?!x)x",
+
+
+use rule packing as packing_variant with:
+    input:
+        [],
+    output:
+        h5=out("variants/{variant}/packing/column.h5"),
+        qa=out("variants/{variant}/packing/qa.json"),
+    params:
+        cfg=lambda wc: packing_config(VARIANTS[wc.variant]["config"]),
+        checkpoint=out("variants/{variant}/packing/column.ckpt.h5"),
+    log:
+        out("logs/variants/{variant}/packing.log"),
+
+
+use rule impact as impact_variant with:
+    input:
+        column=lambda wc: variant_column(wc.variant),
+    output:
+        metrics=out("variants/{variant}/impact/v{v}/metrics.json"),
+        run=out("variants/{variant}/impact/v{v}/run.h5"),
+        xdmf=out("variants/{variant}/impact/v{v}/run.xdmf"),
+    params:
+        v0_m_s=lambda wildcards: float(wildcards.v),
+        material=lambda wc: VARIANTS[wc.variant]["config"]["material"],
+        impact=lambda wc: VARIANTS[wc.variant]["config"]["impact"],
+        dem=lambda wc: VARIANTS[wc.variant]["config"]["dem"],
+        checkpoint=out("variants/{variant}/impact/v{v}/run.ckpt.h5"),
+    log:
+        out("logs/variants/{variant}/impact/v{v}.log"),
+
+
+def _variant_table_params(names):
+    return {n: {k: VARIANTS[n][k] for k in VARIANTS[n] if k != "config"}
+            | {"runs": CANONICAL[n]} for n in names}
+
+
+rule sensitivity_table:
+    input:
+        base=expand(out("impact/v{v}/metrics.json"), v=VELS),
+        variants=[variant_metrics(n, v) for n in SENSITIVITY for v in VELS],
+    output:
+        csv=out("tables/sensitivity.csv"),
+        md=out("tables/sensitivity.md"),
+    params:
+        variants=_variant_table_params(SENSITIVITY),
+        velocities=VELS,
+    log:
+        out("logs/sensitivity.log"),
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/sensitivity.py"
+
+
+rule inverse_table:
+    input:
+        variants=[variant_metrics(n, v) for n in INVERSE for v in VELS],
+        theory=out("theory/table1.csv"),
+    output:
+        csv=out("tables/inverse_sweep.csv"),
+        md=out("tables/inverse_sweep.md"),
+        png=out("figures/inverse_sweep.png"),
+        pdf=out("figures/inverse_sweep.pdf"),
+    params:
+        variants=_variant_table_params(INVERSE),
+        velocities=VELS,
+    log:
+        out("logs/inverse.log"),
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=5,
+    script:
+        "../scripts/inverse.py"
+
+
+rule sensitivity:
+    input:
+        rules.sensitivity_table.output,
+
+
+rule inverse:
+    input:
+        rules.inverse_table.output,

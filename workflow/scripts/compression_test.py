@@ -1,0 +1,12 @@
+# Rule compression_test: one virtual compression test of the column (soilimpact.calibration).
+import os
+
+os.environ.setdefault("SOILIMPACT_THREADS", str(snakemake.threads))  # engine's numba threads
+
+from soilimpact.calibration import compression_job  # noqa: E402
+from soilimpact.rulelog import rule_log  # noqa: E402
+
+with rule_log(snakemake.log[0]):
+    compression_job(snakemake.input.column, snakemake.params.sigma3_Pa,
+                    snakemake.params.calibration, snakemake.params.dem, snakemake.output.json,
+                    speed_m_s=snakemake.params.speed_m_s)
