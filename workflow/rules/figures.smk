@@ -36,6 +36,8 @@ rule fig4:
         out("logs/fig4.log"),
     threads: 1
     resources:
+        # measured (ci, 5 velocities): 0.32 GB peak RSS, seconds; the snapshots it reads
+        # grow with the bodies (~15 MB at full scale), far below matplotlib's own footprint
         mem_mb=2000,
         runtime=10,
     script:
@@ -60,6 +62,7 @@ rule fig5:
         out("logs/fig5.log"),
     threads: 1
     resources:
+        # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
     script:
@@ -83,6 +86,7 @@ rule fig6:
         out("logs/fig6.log"),
     threads: 1
     resources:
+        # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
     script:
@@ -109,6 +113,7 @@ rule comparison:
         out("logs/comparison.log"),
     threads: 1
     resources:
+        # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
     script:
@@ -136,6 +141,7 @@ rule claims:
         out("logs/claims.log"),
     threads: 1
     resources:
+        # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
     script:
@@ -156,6 +162,7 @@ rule provenance:
         out("logs/provenance.log"),
     threads: 1
     resources:
+        # measured (ci): 15 MB peak RSS, under a second; no particles
         mem_mb=500,
         runtime=5,
     script:

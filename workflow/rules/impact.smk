@@ -40,8 +40,12 @@ rule impact:
     threads: 1
     resources:
         # measured (issue 5): ~0.2 GB and ~12 min per velocity for a 5451-ball column and
-        # the 4326-pebble impactor run to max_time_s on one (shared) core; ~1-2 min for ci
-        mem_mb=lambda wc: 1000 + config["column"]["n_balls"] // 5,
-        runtime=lambda wc: 10 + config["column"]["n_balls"] // 100,
+        # the 4326-pebble impactor run to max_time_s on one (shared) core (the full run of
+        # docs/results: 4-10 min); ci (464 balls, 600 pebbles): 0.26 GB peak RSS, ~1-2 min.
+        # Scaled with the bodies (balls + pebbles); a retried job (SLURM: cancelled,
+        # preempted, out of time) gets `attempt` times as much and resumes its checkpoint.
+        mem_mb=lambda wc, attempt: (500 + (config["column"]["n_balls"]
+                                           + config["impact"]["impactor_n_pebbles"]) // 10) * attempt,
+        runtime=lambda wc, attempt: (10 + config["column"]["n_balls"] // 100) * attempt,
     script:
         "../scripts/impact.py"

@@ -21,8 +21,10 @@ rule packing:
         out("logs/packing.log"),
     threads: 1
     resources:
-        # measured: ~0.3 GB and ~10 min for the full 5225-ball column on one core
-        mem_mb=lambda wc: 500 + config["column"]["n_balls"] // 10,
-        runtime=lambda wc: 10 + config["column"]["n_balls"] // 200,
+        # measured: ~0.3 GB and 18 min for the full 5225-ball column on one (shared) core
+        # (docs/results); ci (464 balls): 0.19 GB peak RSS. A retried job gets `attempt`
+        # times as much and resumes its checkpoint.
+        mem_mb=lambda wc, attempt: (500 + config["column"]["n_balls"] // 10) * attempt,
+        runtime=lambda wc, attempt: (10 + config["column"]["n_balls"] // 200) * attempt,
     script:
         "../scripts/packing.py"

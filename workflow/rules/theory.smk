@@ -27,6 +27,7 @@ rule theory_table:
         out("logs/theory_table.log"),
     threads: 1
     resources:
+        # measured: 34 MB peak RSS, under a second; closed forms, no particles
         mem_mb=500,
         runtime=5,
     script:
@@ -48,6 +49,7 @@ rule fig2:
         out("logs/fig2.log"),
     threads: 1
     resources:
+        # measured: 0.13 GB peak RSS, seconds; closed forms, no particles
         mem_mb=1000,
         runtime=5,
     script:
