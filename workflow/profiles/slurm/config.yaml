@@ -25,9 +25,10 @@ rerun-incomplete: true          # ... and a new run redoes incomplete jobs; both
 keep-going: true                # the other velocities go on when one impact fails
 printshellcmds: true
 
-# Account: none is passed by default (sbatch then uses the user's default account, or
-# $SBATCH_ACCOUNT). Give one with `--default-resources slurm_account=<account>` (or a
-# slurm_account line below); it takes precedence over this flag.
+# Account: give one with `--default-resources slurm_account=<account>` (or a
+# slurm_account line below). Without one, plugin 2.8.0 takes the account of your last job
+# from sacct, or none (sbatch then uses your default account or $SBATCH_ACCOUNT); it reads
+# but does not act on this flag yet, which says "none" for versions that do.
 slurm-no-account: true
 
 # Job states are read with `sacct` where the plugin finds it. On a cluster without an
