@@ -38,6 +38,8 @@ rule fig4:
         out("logs/fig4.log"),
     threads: 1
     resources:
+        # measured (ci, 5 velocities): 0.32 GB peak RSS, seconds; the snapshots it reads
+        # grow with the bodies (~15 MB at full scale), far below matplotlib's own footprint
         mem_mb=2000,
         runtime=10,
     script:
@@ -63,6 +65,7 @@ rule fig5:
         out("logs/fig5.log"),
     threads: 1
     resources:
+        # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
     script:
@@ -87,6 +90,7 @@ rule fig6:
         out("logs/fig6.log"),
     threads: 1
     resources:
+        # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
     script:
@@ -114,6 +118,7 @@ rule comparison:
         out("logs/comparison.log"),
     threads: 1
     resources:
+        # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
     script:
@@ -141,6 +146,7 @@ rule claims:
         out("logs/claims.log"),
     threads: 1
     resources:
+        # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
     script:
@@ -161,6 +167,7 @@ rule provenance:
         out("logs/provenance.log"),
     threads: 1
     resources:
+        # measured (ci): 15 MB peak RSS, under a second; no particles
         mem_mb=500,
         runtime=5,
     script:
