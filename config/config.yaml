@@ -6,7 +6,7 @@
 
 outdir: results                 # every output of STUDY.md §5 is written under this folder
 seed: 20240626                  # packing RNG seed (replicate r uses seed + r)
-replicates: 1                   # packings per study (issue 8 ensembles)
+replicates: 1                   # packings per study (seed, seed + r); 2 or more give the DEM spread (error bars) of Figs. 5-6, at one more packing and set of impacts each
 velocities_m_s: [1, 2, 3, 4, 5] # impact velocities v0 (paper §3.2, Table 1)
 
 theory:

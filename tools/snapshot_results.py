@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Copy a finished study's figures and tables into docs/results/ with what produced them.
 
-Usage: python tools/snapshot_results.py [OUTDIR=results] [DEST=docs/results]
+Usage: python tools/snapshot_results.py [OUTDIR=results] [DEST=docs/results] [CONFIG=config/config.yaml]
 
 Writes DEST/README.md listing the code version recorded by every job, the configuration
 (DEST/config.yaml, the study's provenance) and each stage's wall time, so a reader sees the
@@ -16,12 +16,15 @@ import yaml
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results")
 dest = Path(sys.argv[2] if len(sys.argv) > 2 else "docs/results")
+config_name = sys.argv[3] if len(sys.argv) > 3 else "config/config.yaml"
 dest.mkdir(parents=True, exist_ok=True)
 copied = []
 for rel in ("figures/fig2_theory.png", "figures/fig4_shapes.png", "figures/fig5_axial.png",
             "figures/fig6_lateral.png", "tables/comparison.md", "tables/comparison.csv",
             "tables/claims.md", "tables/claims.csv", "theory/table1.md", "packing/qa.json",
-            "provenance.txt"):
+            "provenance.txt", "calibration/duncan_chang.json", "calibration/duncan_chang.png",
+            "tables/sensitivity.md", "tables/sensitivity.csv", "tables/inverse_sweep.md",
+            "tables/inverse_sweep.csv", "figures/inverse_sweep.png"):
     src = out / rel
     if src.is_file():
         shutil.copy2(src, dest / src.name)
@@ -35,8 +38,9 @@ for m in sorted(out.glob("impact/v*/metrics.json"), key=lambda p: float(p.parent
     versions.add(d.get("code_version"))
     rows.append(f"| {d['v0_m_s']:g} | {d['wall_s']:.0f} | {d['steps']} | {d.get('stop_reason')} |")
 cfg_text = (out / "provenance.txt").read_text() if (out / "provenance.txt").is_file() else ""
-lines = ["# Results of a full-scale run", "",
-         f"Produced by `snakemake --cores 2` with `config/config.yaml` (outdir `{out}`); "
+title = "full-scale" if config_name == "config/config.yaml" else f"`{config_name}`"
+lines = [f"# Results of a {title} run", "",
+         f"Produced by `snakemake --cores 2` with `{config_name}` (outdir `{out}`); "
          f"copied here by `tools/snapshot_results.py`.", "",
          f"- code versions recorded by the jobs: {', '.join(sorted(v for v in versions if v))}",
          f"- packing: {qa['n_balls']} balls, height {qa['height_mm']:.2f} mm, mass "

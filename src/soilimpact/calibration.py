@@ -35,7 +35,6 @@ b <= 0, has no Duncan-Chang parameters: they are null with the reason.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import math
@@ -374,25 +373,18 @@ def calibrate(tests, cal, bulk_density_kg_m3, rate_tests=()):
 
 
 # --------------------------------------------------------------------- rule entry points
-def _sha256(path):
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def compression_job(column_path, sigma3_Pa, cal, dem, out_json, speed_m_s=None):
     """Rule ``compression_test``: one test, written atomically as JSON with provenance."""
     from . import code_version
     from .config import si
+    from .provenance import file_sha256
 
     dem_si = si({"dem": dem})["dem"]
     result = compression_test(column_path, float(sigma3_Pa), cal, dem_si,
                               progress_s=dem_si["progress_interval_s"], speed_m_s=speed_m_s)
     result.update(code_version=code_version(), calibration_config=cal,
                   column_file=os.path.basename(os.fspath(column_path)),
-                  column_sha256=_sha256(column_path),
+                  column_sha256=file_sha256(column_path),
                   units={"axial_strain": "1", "sigma1_Pa": "Pa", "sigma3_Pa": "Pa",
                          "deviator_Pa": "Pa", "wall_radius_m": "m", "height_m": "m",
                          "h0_m": "m", "r0_m": "m", "dt_s": "s", "wall_s": "s"})

@@ -826,12 +826,8 @@ class ImpactCheckpointer:
 
 
 def _file_sha256(path):
-    import hashlib
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    from .provenance import file_sha256
+    return file_sha256(path)
 
 
 # --------------------------------------------------------------------------- files

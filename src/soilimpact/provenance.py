@@ -7,6 +7,8 @@ against the pins of environment.txt, and the validated configuration the workflo
 
 from __future__ import annotations
 
+import hashlib
+
 import platform
 import re
 import sys
@@ -72,3 +74,12 @@ def write_provenance(path, config: Mapping, pins_path=None) -> str:
     with atomic_write(path) as handle:
         handle.write(text)
     return text
+
+
+def file_sha256(path) -> str:
+    """Hex SHA-256 of a file's bytes (ties an output to the exact input it was made from)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
