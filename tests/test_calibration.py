@@ -98,3 +98,20 @@ def test_no_theory_parameters_when_the_chosen_test_has_no_strength():
     out = calibrate([t], dict(CAL, max_axial_strain=0.1), 1800.0)
     assert out["theory"]["a_per_Pa"] is None
     assert "no fit" in out["theory"]["note"]
+
+
+def test_the_nearest_fitted_test_stands_in_for_a_preferred_one_without_strength():
+    eps = np.linspace(0, 0.1, 50)
+    base = {"platen_speed_m_s": 0.05, "inertial_number": 1e-4, "strain_rate_per_s": 0.3,
+            "n_bonds_start": 0, "n_bonds_end": 0}
+    flat = dict(base, sigma3_target_Pa=0.0, curve={"axial_strain": list(eps),
+                                                    "deviator_Pa": [0.0] * 50,
+                                                    "sigma3_Pa": [0.0] * 50})
+    tests = [flat] + [dict(base, sigma3_target_Pa=s3, curve={
+        "axial_strain": list(eps), "deviator_Pa": list(hyperbola(eps, 1e-7, b)),
+        "sigma3_Pa": [s3] * 50}) for s3, b in ((5000.0, 1e-4), (20000.0, 3e-5))]
+    out = calibrate(tests, dict(CAL, max_axial_strain=0.1), 1800.0)
+    th = out["theory"]
+    assert th["sigma3_Pa"] == 5000.0 and th["preferred_sigma3_Pa"] == 0.0
+    assert th["b_per_Pa"] == pytest.approx(1e-4, rel=1e-9)
+    assert "stands in" in th["note"]

@@ -336,8 +336,9 @@ def rate_check(main, check, tolerance):
 
 
 def calibrate(tests, cal, bulk_density_kg_m3, rate_tests=()):
-    """Fit every test and choose the a, b the theory is evaluated with (the test at
-    ``theory_sigma3_Pa``). tests: compression_test results at the main speed; rate_tests:
+    """Fit every test and choose the a, b the theory is evaluated with: the test at
+    ``theory_sigma3_Pa``, or when that one has no fit the nearest sigma3 that has one
+    (``theory.preferred_sigma3_Pa`` and the note say so). tests: compression_test results at the main speed; rate_tests:
     the same sigma3 at another speed (``rate_check``). Returns duncan_chang.json's
     content (without provenance)."""
     rows = [_fit_row(t, cal) for t in sorted(tests, key=lambda t: t["sigma3_target_Pa"])]
@@ -355,12 +356,23 @@ def calibrate(tests, cal, bulk_density_kg_m3, rate_tests=()):
     if not chosen:
         theory["note"] = f"no test at calibration.theory_sigma3_Pa = {want:g} Pa"
     elif chosen[0]["a_per_Pa"] is None:
-        theory["note"] = f"the test at sigma3 = {want:g} Pa has no fit: {chosen[0]['note']}"
+        why = f"the test at sigma3 = {want:g} Pa has no fit: {chosen[0]['note']}"
+        fitted = [r for r in rows if r["a_per_Pa"] is not None]
+        if fitted:
+            # the nearest state to the preferred one that has a hyperbola stands in, and
+            # the file says so (its rate dependence was not checked)
+            sub = min(fitted, key=lambda r: abs(r["sigma3_target_Pa"] - want))
+            theory.update(sigma3_Pa=sub["sigma3_target_Pa"], preferred_sigma3_Pa=want,
+                          a_per_Pa=sub["a_per_Pa"], b_per_Pa=sub["b_per_Pa"], r2=sub["r2"],
+                          note=f"{why}; the test at sigma3 = {sub['sigma3_target_Pa']:g} Pa, "
+                               "the nearest with a fit, stands in")
+        else:
+            theory["note"] = why
     else:
         theory.update(a_per_Pa=chosen[0]["a_per_Pa"], b_per_Pa=chosen[0]["b_per_Pa"],
                       r2=chosen[0]["r2"])
     for c in checks:
-        if c["sigma3_target_Pa"] == want:
+        if c["sigma3_target_Pa"] == theory["sigma3_Pa"]:
             theory["quasi_static"] = c["quasi_static"]
             if c["quasi_static"] is False:
                 theory["note"] = ((theory["note"] + "; ") if theory["note"] else "") + c["note"]

@@ -94,7 +94,9 @@ def _theory_vs_dem(metrics_list, paper, si, v_max_m_s, *, column, dem_keys, ylab
                                        v_max, "si")
             ax.plot(cal["v0_m_s"], cal[column], color="C5", ls="-.",
                     label=f"theory, Eq. {eq}, a = {calibrated['a']:.3g} 1/Pa, "
-                          f"b = {calibrated['b']:.3g} 1/Pa\nmeasured on the DEM material")
+                          f"b = {calibrated['b']:.3g} 1/Pa\nmeasured on the DEM material"
+                          + (f" at σ₃ = {calibrated['sigma3_Pa'] / 1e3:g} kPa"
+                             if calibrated.get("sigma3_Pa") else " (unconfined)"))
         for k, (key, dem_label, marker, filled) in enumerate(dem_keys):
             pts = [(v, *ensemble(ms, key)) for v, ms in groups]
             pts = [(v, mu, sd) for v, mu, sd, n in pts if mu is not None]
@@ -384,6 +386,7 @@ def plot_calibration(tests: Sequence[dict], result: Mapping, png_path, pdf_path,
     th = result["theory"]
     chosen = (f"theory evaluated with the σ₃ = {th['sigma3_Pa']:g} Pa fit: "
               f"a = {th['a_per_Pa']:.3g} 1/Pa, b = {th['b_per_Pa']:.3g} 1/Pa"
+              + (f" ({th['note']})" if th.get("note") else "")
               if th.get("a_per_Pa") is not None else f"no calibrated theory: {th.get('note')}")
     lines = [chosen] + notes
     fig.text(0.01, 0.0, "\n".join(lines), fontsize=7, va="bottom", color="C3" if notes else "k")
