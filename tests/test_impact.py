@@ -227,3 +227,24 @@ def test_free_flight_skip_changes_nothing(column_file, tmp_path):
     assert a["time_first_contact_s"] == pytest.approx(b["time_first_contact_s"], abs=2e-6)
     for k in ("eps1", "d0_over_d", "peak_force_N", "time_to_zero_velocity_s"):
         assert a[k] == pytest.approx(b[k], rel=0.02), k
+
+
+def test_a_blow_up_stops_the_study_but_is_a_recorded_result_of_a_variant(column_file, tmp_path):
+    """An overlap guard of 1e-9 radii trips at the first contact: the study's job fails
+    with the step and the ball ids; a sensitivity variant's job (record_blowup) writes
+    outputs that say so, every measure null with the message."""
+    from soilimpact.dem import BlowUpError
+    dem = dict(DEM, max_overlap_fraction=1e-9)
+    paths = [tmp_path / f for f in ("m.json", "r.h5", "r.xdmf")]
+    with pytest.raises(BlowUpError, match=r"numerical blow-up at step \d+.*ball ids"):
+        imp_mod.impact_job(column_file, 2.0, MATERIAL, TINY_IMPACT, dem, *paths, sample_steps=20)
+    assert not any(p.exists() for p in paths)
+    m = imp_mod.impact_job(column_file, 2.0, MATERIAL, TINY_IMPACT, dem, *paths,
+                           sample_steps=20, record_blowup=True)
+    saved = json.loads(paths[0].read_text())
+    assert saved["stop_reason"] == m["stop_reason"] == "blowup"
+    assert "ball ids" in saved["blowup_message"]
+    assert saved["eps1"] is None and "blow-up" in saved["eps1_note"]
+    with h5py.File(paths[1], "r") as f:
+        assert f.attrs["stop_reason"] == "blowup" and f.attrs["complete"] == 0
+        assert "timeseries" not in f

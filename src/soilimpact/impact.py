@@ -45,7 +45,7 @@ import numpy as np
 from . import measure
 from .atomic import atomic_write
 from .config import si
-from .dem import ContactParams, Simulation
+from .dem import BlowUpError, ContactParams, Simulation
 from .dem import energy as en
 from .dem.clump import mass_properties_voxel
 from .dem.io import StateFileError, load_state, save_state, write_xdmf
@@ -889,6 +889,50 @@ def write_run(path, run, attrs):
             os.remove(tmp)
 
 
+#: the measures a blown-up run cannot give (all null, with the reason)
+BLOWUP_NULL_KEYS = ("eps1", "axial_deformation_mm", "d0_over_d", "eps1_residual",
+                    "axial_deformation_residual_mm", "d0_over_d_residual", "eps1_at_end",
+                    "d0_over_d_at_end", "n_splashed", "splashed_mass_fraction",
+                    "energy_balance_error", "peak_force_N")
+
+
+def blowup_outputs(err, v0_m_s, sections, col_cfg, meta, code_version, metrics_path,
+                   run_path, xdmf_path, wall_s):
+    """Outputs of a run stopped by a numerical blow-up (impact_job's record_blowup):
+    metrics.json with stop_reason "blowup", the message and every measure null with it;
+    run.h5 with the provenance, ``stop_reason`` = "blowup" and no time series; an XDMF
+    with no grids. Nothing in them looks like a finished impact."""
+    why = f"the run stopped with a numerical blow-up: {err}"
+    metrics = {"v0_m_s": float(v0_m_s), "impactor_shape": sections["impact"]["impactor_shape"],
+               "stop_reason": "blowup", "blowup_message": str(err)}
+    for k in BLOWUP_NULL_KEYS:
+        metrics[k] = None
+        metrics[f"{k}_note"] = why
+    metrics.update(wall_s=wall_s, code_version=code_version, seed=meta.get("seed"))
+    attrs = {"stage": "impact", "v0_m_s": float(v0_m_s), "run_config": sections,
+             "column_config": col_cfg, "seed": meta.get("seed", -1),
+             "code_version": code_version, "stop_reason": "blowup",
+             "blowup_message": str(err)}
+    path = os.fspath(run_path)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["format"] = RUN_FORMAT
+            f.attrs["format_version"] = 1
+            for k, v in attrs.items():
+                f.attrs[k] = v if isinstance(v, (str, int, float)) else \
+                    json.dumps(v, default=_json_default)
+            f.attrs["complete"] = 0               # no time series: not a finished impact
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    write_xdmf(path, os.fspath(xdmf_path), [])
+    write_metrics(metrics_path, _clean(metrics))
+    return metrics
+
+
 def write_metrics(path, metrics):
     with atomic_write(path) as fh:
         json.dump(metrics, fh, indent=1, default=_json_default, allow_nan=False)
@@ -908,7 +952,7 @@ def _clean(x):
 
 def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_path, xdmf_path,
                sample_steps=SAMPLE_STEPS, code_version=None, clearance_m=CLEARANCE_M,
-               axis_xy=(0.0, 0.0), checkpoint_path=None):
+               axis_xy=(0.0, 0.0), checkpoint_path=None, record_blowup=False):
     """One velocity of the study: column file in, run.h5 + run.xdmf + metrics.json out.
 
     material, impact, dem: those config sections as in config.yaml (mm keys; converted
@@ -918,6 +962,9 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
     intervals), a job started again resumes from a checkpoint of the same configuration
     and velocity (ending bit-identical to an uninterrupted run, wall-clock fields apart:
     ``WALL_CLOCK_KEYS``), and the checkpoint is deleted once the outputs are written.
+    record_blowup: a numerical blow-up (BlowUpError) is a result, not a failure: only for
+    sensitivity variants, where a reading of the parameters may be one the contact model
+    cannot represent. The outputs then say so (``blowup_outputs``) instead of the job failing.
     Returns the metrics.
     """
     t0 = time.perf_counter()
@@ -967,9 +1014,19 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
     n_bonds = int(sim.model.pair_bonded.sum())
     log.info("impact v0 = %g m/s: %d column balls (%d bonds), impactor %s (%d pebbles), "
              "dt %.3g s", v0_m_s, nc, n_bonds, imp.shape, imp.n_pebbles, sim.dt_s)
-    run = run_impact(sim, imp, v0_m_s, imp_cfg, sample_steps=sample_steps,
-                     progress=dem_si["progress_interval_s"], clearance_m=clearance_m,
-                     checkpointer=ck, resume=resume)
+    try:
+        run = run_impact(sim, imp, v0_m_s, imp_cfg, sample_steps=sample_steps,
+                         progress=dem_si["progress_interval_s"], clearance_m=clearance_m,
+                         checkpointer=ck, resume=resume)
+    except BlowUpError as err:
+        if not record_blowup:
+            raise
+        log.error("%s (recorded as this run's result)", err)
+        metrics = blowup_outputs(err, v0_m_s, sections, col_cfg, meta, code_version,
+                                 metrics_path, run_path, xdmf_path, time.perf_counter() - t0)
+        if ck is not None:
+            ck.remove()
+        return metrics
     metrics = impact_metrics(run, imp, v0_m_s)
     metrics["d0_packing_mm"] = _mm(meta.get("d0_m"))
     effective = dict(col_cfg)

@@ -65,6 +65,9 @@ use rule impact as impact_variant with:
         impact=lambda wc: VARIANTS[wc.variant]["config"]["impact"],
         dem=lambda wc: VARIANTS[wc.variant]["config"]["dem"],
         checkpoint=out("variants/{variant}/impact/v{v}/run.ckpt.h5"),
+        # a sensitivity or sweep reading the contact model cannot represent (a blow-up)
+        # is a result of that variant; a replicate's blow-up fails like the study's
+        record_blowup=lambda wc: VARIANTS[wc.variant]["kind"] != "replicate",
     log:
         out("logs/variants/{variant}/impact/v{v}.log"),
 

@@ -10,4 +10,5 @@ with rule_log(snakemake.log[0]):
     impact_job(snakemake.input.column, snakemake.params.v0_m_s, snakemake.params.material,
                snakemake.params.impact, snakemake.params.dem, snakemake.output.metrics,
                snakemake.output.run, snakemake.output.xdmf,
-               checkpoint_path=snakemake.params.checkpoint)
+               checkpoint_path=snakemake.params.checkpoint,
+               record_blowup=bool(getattr(snakemake.params, "record_blowup", False)))
