@@ -198,3 +198,47 @@ def test_vectorized_law_gives_the_bits_of_linear_cbond(dp_mode):
         assert np.array_equal(got.view(np.int64), want.view(np.int64))
         assert not f(kn.O_FLAG).any()
         assert (want[:, 7] > 0).any() and (want[:, 7] == 0).any()   # slips and sticks
+
+
+def test_threads_schedule_serial_windows_and_recuts_keep_the_bits(tmp_path):
+    """advance_parallel's schedule (ranges re-cut from their measured times, serial windows
+    when the threads are slow) changes who computes what, never the bits."""
+    path, n = _packing(tmp_path)
+    ref = _workload_sim(path, n, 1)
+    ref.cycle(200)
+    for threads, every in ((2, 4), (3, 5), (2, 0)):
+        sim = _workload_sim(path, n, threads)
+        sim.rebalance_every = every
+        sim.cycle(120)
+        sim.cycle(80)
+        _assert_same(ref, sim)
+        assert np.array_equal(ref.energy, sim.energy)
+        if every:
+            assert sim.n_serial_cycles > 0          # the first serial window, at least
+        else:
+            assert sim.n_serial_cycles == 0 and sim.n_rebalances == 0
+
+
+def test_rebalance_moves_work_off_the_slow_range():
+    rng = np.random.default_rng(0)
+    nb = 40 * kn.BALL_BLOCK + 17
+    iptr = np.concatenate([[0], np.cumsum(rng.integers(2, 5, nb))]).astype(np.int64)
+    bw_ptr = np.concatenate([[0], np.cumsum(rng.integers(0, 2, nb))]).astype(np.int64)
+    for nt in (2, 3):
+        bounds = kn.thread_bounds(iptr, bw_ptr, nb, nt)
+        for _ in range(10):
+            tcyc = np.zeros((8, nt), np.int64)
+            for t in range(nt):
+                lo, hi = bounds[t], bounds[t + 1]
+                work = 2 * (iptr[hi] - iptr[lo]) + (hi - lo) + 3 * (bw_ptr[hi] - bw_ptr[lo])
+                tcyc[:, t] = work * (3 if t == 1 else 1)     # range 1's thread is 3x slower
+            changed, new = kn.rebalance(bounds, tcyc, iptr, bw_ptr, nb)
+            assert new[0] == 0 and new[-1] == nb and np.all(np.diff(new) > 0)
+            assert np.all(new[1:-1] % kn.BALL_BLOCK == 0)
+            bounds = new
+        share = np.diff(bounds) / nb
+        assert share[1] < 0.8 / nt                          # range 1 got less than others
+    zero = np.zeros((8, 2), np.int64)                       # no counter: keep the cut
+    b2 = kn.thread_bounds(iptr, bw_ptr, nb, 2)
+    changed, new = kn.rebalance(b2, zero, iptr, bw_ptr, nb)
+    assert not changed and np.array_equal(new, b2)

@@ -137,6 +137,12 @@ class Simulation:
         self.fmag = np.zeros(model.n_balls)
         self.n_rebuilds = 0
         self.n_wall_rebuilds = 0
+        self.n_rebalances = 0              # re-cuts of the threads' ball ranges (kernels)
+        # cycles between two re-cuts of the threads' ranges from their measured times
+        # (0: the static cut of kernels.thread_bounds); the results do not depend on it
+        self.rebalance_every = 32
+        self._sched = np.zeros(6)          # the kernels' parallel/serial schedule state
+        self.n_serial_cycles = 0           # cycles run serially by the threaded kernels
         self.lost_bonds = 0
         if threads is None:
             threads = int(os.environ.get("SOILIMPACT_THREADS", "1") or 1)
@@ -278,7 +284,12 @@ class Simulation:
             # the balls are cut into `threads` ranges whatever numba's thread count (the
             # bits do not depend on either); numba cannot run more than NUMBA_NUM_THREADS
             numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-            return kn.advance_parallel(threads, *args)
+            res = kn.advance_parallel(threads, self.rebalance_every, self._sched, *args)
+            self.n_serial_cycles += int(k["nl"][0])
+            k["nl"][0] = 0
+            self.n_rebalances += int(k["nl"][1])
+            k["nl"][1] = 0
+            return res
         return kn.advance_serial(*args)
 
     def _advance_reference(self, n):

@@ -73,6 +73,18 @@ NX = 13                 # per cross pair: fx fy fz, n x F, ai, aj, |F|, dash, sl
 BS_X, BS_V, BS_W, BS_R, BS_M, BS_IM, BS_II, BS_MODE = 0, 3, 6, 9, 10, 11, 12, 13
 NBS = 16
 
+# Threads on a shared machine: a cycle in parallel lasts as long as its slowest range,
+# and a thread whose vCPU is taken by another process stalls the cycle for a whole time
+# slice (measured: 2-thread W1 down to 0.06x one thread). So advance_parallel times its
+# cycles (windows of Simulation.rebalance_every cycles, medians), runs a window serially
+# now and then and whenever the threads are slower than one, and then stays serial for
+# 1, 2, 4, ... MAX_SERIAL windows before it tries the threads again; a parallel window
+# with SLOW_ABORT cycles slower than two serial ones ends at once. Serial or parallel,
+# the bits are the same.
+PROBE_SERIAL = 64
+MAX_SERIAL = 64
+SLOW_ABORT = 3          # parallel cycles slower than two serial ones that end a window
+
 NEED_NONE = 0
 NEED_REBUILD = 1        # some ball moved more than skin/2: full neighbour rebuild
 NEED_WALLS = 2          # some wall moved more than skin/2: wall candidates only
@@ -108,6 +120,18 @@ def prefetch(typingctx, arr, row, col):
         return context.get_dummy_value()
 
     return types.void(arr, row, col), codegen
+
+
+@intrinsic
+def cycle_counter(typingctx):
+    """The CPU's time-stamp counter (``llvm.readcyclecounter``: rdtsc on x86-64; 0 where
+    the target has none). Used only to balance the threads' ranges, never in results."""
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(ir.IntType(64), [])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.readcyclecounter")
+        return builder.call(fn, [])
+
+    return types.int64(), codegen
 
 
 # ---------------------------------------------------------------- set-up (per rebuild)
@@ -293,6 +317,56 @@ def thread_bounds(iptr, bw_ptr, n_balls, nthreads):
         bounds[t] = n_balls
         t += 1
     return bounds
+
+
+@njit(cache=True)
+def rebalance(bounds, tcyc, iptr, bw_ptr, n_balls):
+    """(changed, new ball ranges) from the measured time of each range (``tcyc``: cycles
+    per range, over the last cycles).
+
+    The time of range t is modelled as its work (the weights of ``thread_bounds``) times a
+    rate r_t (the median of its cycles over its work: robust against a thread descheduled
+    for a few cycles). Each block's cost is its work times the rate of the range it is in;
+    the new cuts split the summed cost evenly, moved half way from the old cuts (damped:
+    the rate is partly the thread's, not the blocks'). Results do not depend on the cuts
+    (see the module docstring), so this only changes which thread does what.
+    """
+    nt = bounds.shape[0] - 1
+    nbb = (n_balls + BALL_BLOCK - 1) // BALL_BLOCK
+    rate = np.empty(nt)
+    for t in range(nt):
+        lo = bounds[t]
+        hi = bounds[t + 1]
+        work = 2 * (iptr[hi] - iptr[lo]) + (hi - lo) + 3 * (bw_ptr[hi] - bw_ptr[lo])
+        med = np.median(tcyc[:, t].astype(np.float64))
+        if med <= 0.0 or work <= 0:
+            return False, bounds                    # no counter, or an empty range
+        rate[t] = med / work
+    cost = np.zeros(nbb + 1)                        # cumulative estimated cost per block
+    t = 0
+    for blk in range(nbb):
+        b0 = blk * BALL_BLOCK
+        b1 = min(n_balls, b0 + BALL_BLOCK)
+        while b0 >= bounds[t + 1]:
+            t += 1
+        work = 2 * (iptr[b1] - iptr[b0]) + (b1 - b0) + 3 * (bw_ptr[b1] - bw_ptr[b0])
+        cost[blk + 1] = cost[blk] + work * rate[t]
+    new = bounds.copy()
+    changed = False
+    blk = 0
+    for t in range(1, nt):
+        target = t * cost[nbb] / nt
+        while blk < nbb and cost[blk + 1] <= target:
+            blk += 1
+        if blk < nbb and target - cost[blk] > cost[blk + 1] - target:
+            blk += 1                                # the nearer block edge
+        old = bounds[t] // BALL_BLOCK
+        cut = old + (blk - old + 1) // 2 if blk >= old else old - (old - blk + 1) // 2
+        cut = min(max(cut, (new[t - 1] + BALL_BLOCK - 1) // BALL_BLOCK + 1), nbb - (nt - t))
+        new[t] = min(n_balls, cut * BALL_BLOCK)
+        if new[t] != bounds[t]:
+            changed = True
+    return changed, new
 
 
 @njit(cache=True)
@@ -1054,11 +1128,17 @@ def range_step(lo, hi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, 
 
 # ---------------------------------------------------------------- after the balls
 @njit(cache=True)
-def _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel,
-                 force, torque, body, offset, pos_ref, wpoint, wvel, wmass, wactive,
-                 wpoint_ref, gravity, local_damping, dt, half_skin2, d2max, bs):
+def _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel, bquat,
+                 bangmom, bmass, binertia, pos, vel, angvel, force, torque, body, offset,
+                 pos_ref, wpoint, wvel, wmass, wactive, wpoint_ref, gravity, local_damping, dt,
+                 half_skin2, d2max, bs, final):
     """Energies over blocks in block order, the walls' forces and motion,
-    the clumps. Returns NEED_* for the cycle."""
+    the clumps. Returns NEED_* for the cycle.
+
+    The force on a wall is summed every cycle only for a wall with mass (its motion needs
+    it); the others' are summed in the last cycle of a call (``final``), as nothing reads
+    them before: a serial loop over all wall candidates (a few thousand in W1) saved per
+    cycle."""
     pd = 0.0
     ps = 0.0
     pb = 0.0
@@ -1081,6 +1161,8 @@ def _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel
     energy[7] += t[5]
     energy[8] += t[6]
     for w in range(wkind.shape[0]):
+        if not (final or (wmass[w] > 0.0 and wactive[w])):
+            continue
         sx = 0.0
         sy = 0.0
         sz = 0.0
@@ -1187,10 +1269,11 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
             if ecode == ERR_OVERLAP:
                 unpack_balls(bs, pos, vel, angvel)
                 return s, NEED_NONE
+        wsum = final or ecode != 0                 # the walls' forces (see _finish_step)
         need = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel, bquat, bangmom, bmass, binertia,
                             pos, vel, angvel, force, torque, body, offset, pos_ref, wpoint,
                             wvel, wmass, wactive, wpoint_ref, gravity, local_damping, dt,
-                            half_skin2, d2max, bs)
+                            half_skin2, d2max, bs, wsum)
         if ecode != 0:
             unpack_balls(bs, pos, vel, angvel)
             return s, NEED_NONE
@@ -1205,7 +1288,35 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
 
 
 @njit(cache=True, parallel=True)
-def advance_parallel(nthreads, n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed,
+def ranges_parallel(nt, bounds, slot, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
+                    lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
+                    bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
+                    pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
+                    wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
+                    shear_limited, gravity, local_damping, dt, mof, tres, td2, tcyc):
+    """The parallel region of a cycle: ``range_step`` over each of the nt ball ranges, one
+    per numba thread; results and the time of each range (tcyc[slot]) into tres, td2,
+    tcyc. (A function of its own: ``advance_parallel`` re-cuts the ranges between cycles,
+    and numba's parallel lowering does not allow arrays re-bound around a prange.)"""
+    for t in prange(nt):
+        c0 = cycle_counter()
+        changes, d2max, ecode, e1, e2 = range_step(
+            bounds[t], bounds[t + 1], final, pair_i, pair_j, pair_shear, pair_fn,
+            pair_bonded, lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf,
+            acc, pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed,
+            body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
+            wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
+            shear_limited, gravity, local_damping, dt, mof)
+        tres[t, 0] = changes
+        tres[t, 1] = ecode
+        tres[t, 2] = e1
+        tres[t, 3] = e2
+        td2[t] = d2max
+        tcyc[slot, t] = cycle_counter() - c0
+
+
+@njit(cache=True)
+def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed,
                      body, offset, bpos, bvel, bquat, bangmom, bmass, binertia,
                      wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric,
                      wforce, wshear, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos_ref,
@@ -1228,59 +1339,134 @@ def advance_parallel(nthreads, n, pos, vel, angvel, force, torque, fmag, radius,
     wout = np.zeros((bw_w.shape[0], 4))
     tres = np.zeros((nt, 4), np.int64)
     td2 = np.zeros(nt)
+    tcyc = np.zeros((max(1, rebalance_every), nt), np.int64)   # time of each range
+    tstep = np.zeros(max(1, rebalance_every), np.int64)        # time of each cycle
+    every = rebalance_every if nt > 1 else 0
+    xlist0 = np.zeros(0, np.int64)                 # (serial cycles: no cross pairs)
+    xbuf0 = np.zeros((0, NX))
+    # the schedule, carried from call to call in sched (see PROBE_SERIAL):
+    par = sched[0] == 0.0                          # this window's cycles in parallel?
+    med_par = sched[1]                             # median cycle time of the last
+    med_ser = sched[2]                             # ... parallel / serial window
+    nwin = np.int64(sched[3])                      # windows since the last serial one
+    nser = np.int64(sched[4])                      # serial windows in a row
+    backoff = max(1, np.int64(sched[5]))           # ... before the threads are tried again
+    nslow = 0                                      # slow parallel cycles in this window
+    wstart = 0                                     # first cycle of this window
     done = 0
     need = NEED_NONE
     for s in range(n):
+        c_start = cycle_counter()
         if nl[2]:
             classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist,
                      nseg)
             nl[2] = 0
         final = s == n - 1
-        bad = cross_step(xlist, xbuf, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp,
-                         bs, fric, dp_mode, tenf, shearf, shear_limited, dt, mof, acc, final)
-        if bad >= 0:
-            err[0] = ERR_OVERLAP
-            err[1] = pair_i[bad]
-            err[2] = pair_j[bad]
-            unpack_balls(bs, pos, vel, angvel)
-            return s, NEED_NONE
-        for t in prange(nt):
+        if par:
+            bad = cross_step(xlist, xbuf, pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
+                             lp, bs, fric, dp_mode, tenf, shearf, shear_limited, dt, mof, acc,
+                             final)
+            if bad >= 0:
+                err[0] = ERR_OVERLAP
+                err[1] = pair_i[bad]
+                err[2] = pair_j[bad]
+                unpack_balls(bs, pos, vel, angvel)
+                return s, NEED_NONE
+            ranges_parallel(nt, bounds, (s - wstart) % tcyc.shape[0], final, pair_i, pair_j,
+                            pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist,
+                            lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
+                            force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
+                            bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
+                            wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
+                            shear_limited, gravity, local_damping, dt, mof, tres, td2, tcyc)
+            changes = 0
+            d2max = 0.0
+            ecode = 0
+            for t in range(nt):
+                changes += tres[t, 0]
+                d2max = max(d2max, td2[t])
+                if ecode == 0 and tres[t, 1] != 0:
+                    ecode = tres[t, 1]
+                    err[0] = tres[t, 1]
+                    err[1] = tres[t, 2]
+                    err[2] = tres[t, 3]
+        else:
+            # the whole sweep on this thread, as advance_serial: the same bits
+            nl[0] += 1
             changes, d2max, ecode, e1, e2 = range_step(
-                bounds[t], bounds[t + 1], final, pair_i, pair_j, pair_shear, pair_fn,
-                pair_bonded, lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf,
-                acc, pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed,
-                body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-                wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
-                shear_limited, gravity, local_damping, dt, mof)
-            tres[t, 0] = changes
-            tres[t, 1] = ecode
-            tres[t, 2] = e1
-            tres[t, 3] = e2
-            td2[t] = d2max
-        changes = 0
-        d2max = 0.0
-        ecode = 0
-        for t in range(nt):
-            changes += tres[t, 0]
-            d2max = max(d2max, td2[t])
-            if ecode == 0 and tres[t, 1] != 0:
-                ecode = tres[t, 1]
-                err[0] = tres[t, 1]
-                err[1] = tres[t, 2]
-                err[2] = tres[t, 3]
+                0, nb, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+                nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist0, xbuf0, acc, pe, be, bs, pos,
+                vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
+                bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel,
+                wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
+                local_damping, dt, mof)
+            if ecode != 0:
+                err[0] = ecode
+                err[1] = e1
+                err[2] = e2
         if ecode == ERR_OVERLAP:
             unpack_balls(bs, pos, vel, angvel)
             return s, NEED_NONE
-        need = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel, bquat, bangmom, bmass, binertia,
-                            pos, vel, angvel, force, torque, body, offset, pos_ref, wpoint,
-                            wvel, wmass, wactive, wpoint_ref, gravity, local_damping, dt,
-                            half_skin2, d2max, bs)
+        wsum = final or ecode != 0                 # the walls' forces (see _finish_step)
+        need = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel,
+                            bquat, bangmom, bmass, binertia, pos, vel, angvel, force, torque,
+                            body, offset, pos_ref, wpoint, wvel, wmass, wactive, wpoint_ref,
+                            gravity, local_damping, dt, half_skin2, d2max, bs, wsum)
         if ecode != 0:
             unpack_balls(bs, pos, vel, angvel)
             return s, NEED_NONE
+        slot = (s - wstart) % tstep.shape[0]        # (a window starts at slot 0)
+        tstep[slot] = cycle_counter() - c_start
         done = s + 1
         if need != NEED_NONE:
             break
+        if par and med_ser > 0.0 and tstep[slot] > 2.0 * med_ser:
+            nslow += 1                             # a parallel cycle slower than 2 serial
+        if every > 0 and par and nslow >= SLOW_ABORT:
+            # a stalled thread: serial again at once, not at the end of the window
+            par = False
+            nwin = 0
+            nser = 0
+            nslow = 0
+            backoff = min(2 * backoff, MAX_SERIAL)
+            med_par = 2.0 * med_ser
+            wstart = done
+        elif every > 0 and done - wstart >= every:
+            wstart = done
+            nslow = 0
+            # end of a window: the threads' cut, and parallel or serial for the next one
+            med = np.median(tstep.astype(np.float64))
+            if par:
+                med_par = med
+                nwin += 1
+                changed, nbnd = rebalance(bounds, tcyc, iptr, bw_ptr, nb)
+                if changed:
+                    nl[1] += 1                     # (counted: Simulation.n_rebalances)
+                    bounds = nbnd
+                    xlist = cross_pairs(pair_i, pair_j, bounds)
+                    xbuf = np.zeros((xlist.shape[0], NX))
+                # a serial window: the first time, every PROBE_SERIAL windows, and when
+                # the threads are slower than one (a vCPU taken by other processes)
+                if med_ser == 0.0 or nwin >= PROBE_SERIAL or med_par > med_ser:
+                    par = False
+                    nwin = 0
+                    if med_par > med_ser > 0.0:
+                        backoff = min(2 * backoff, MAX_SERIAL)
+                    nser = 0
+            else:
+                med_ser = med
+                nser += 1
+                if med_par == 0.0 or med_par < med_ser:
+                    par = True                     # the threads are faster (or untried)
+                    backoff = 1
+                elif nser >= backoff:
+                    par = True                     # try the threads again
+    sched[0] = 0.0 if par else 1.0
+    sched[1] = med_par
+    sched[2] = med_ser
+    sched[3] = nwin
+    sched[4] = nser
+    sched[5] = backoff
     if done > 0:
         energy[1] = strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout,
                                   wc_ball, bw_w, wk, wshear)
