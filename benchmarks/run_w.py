@@ -4,10 +4,12 @@
     python benchmarks/run_w.py [--reps 3] [--w1-steps 20000] [--w2-steps 5000]
                                [--threads 1,2] [--only W1] [--json out.json]
 
-For each workload (see shared/bench/README.md beside the repository) it runs, interleaved so both codes
-see the same machine noise, ``--reps`` times: our engine (``python -m soilimpact.bench``,
-one thread, then each further thread count) and LAMMPS (``lmp`` with ``lammps_w.in``, one
-process). It prints the medians in particle-steps per second and the ratios:
+``--reps`` times, each repetition running every workload (see shared/bench/README.md
+beside the repository) in turn, so that all codes and both workloads see the same machine
+noise: our engine (``python -m soilimpact.bench``, one thread, then each further thread
+count), for W1 two one-thread runs of ours at the same time (the most two threads could
+gain on the machine at that moment; ``--no-pair`` skips them), and LAMMPS (``lmp`` with
+``lammps_w.in``, one process). It prints the medians in particle-steps per second and the ratios:
 ours/LAMMPS per workload, ours T threads / ours 1 thread, and the change of the time per
 particle-step from W1 to W2 (ours and LAMMPS's). Without ``lmp`` on the PATH the LAMMPS
 runs are skipped with a message, and our numbers are still reported.
@@ -32,15 +34,33 @@ WORKLOADS = {
 }
 
 
-def run_ours(packing, box_m, steps, threads):
+def _ours_cmd(packing, box_m, steps, threads):
     env = dict(os.environ)
     src = os.path.join(ROOT, "src")
     env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
     cmd = [sys.executable, "-m", "soilimpact.bench", "--packing", packing, "--steps",
            str(steps), "--threads", str(threads), "--box-m", str(box_m)]
+    return cmd, env
+
+
+def run_ours(packing, box_m, steps, threads):
+    cmd, env = _ours_cmd(packing, box_m, steps, threads)
     out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
+
+
+def run_pair(packing, box_m, steps):
+    """Two one-thread runs at the same time: their summed speed over one lone run's is
+    what two threads could gain at best on the machine at that moment (2.0 on two idle
+    cores; less when other processes or the host take a share of them)."""
+    cmd, env = _ours_cmd(packing, box_m, steps, 1)
+    procs = [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [p.communicate()[0] for p in procs]
+    if any(p.returncode for p in procs):
+        raise RuntimeError("a concurrent run failed")
+    return [json.loads(o.strip().splitlines()[-1]) for o in outs]
 
 
 def lammps_data(packing, box_m, workdir):
@@ -84,6 +104,8 @@ def main(argv=None):
     ap.add_argument("--threads", default="1,2", help="our thread counts, 1 first")
     ap.add_argument("--only", choices=sorted(WORKLOADS), action="append")
     ap.add_argument("--no-lammps", action="store_true")
+    ap.add_argument("--no-pair", action="store_true",
+                    help="skip the two concurrent one-thread runs (the machine's 2-core ceiling)")
     ap.add_argument("--json", help="write all runs and medians here")
     a = ap.parse_args(argv)
     threads = [int(t) for t in a.threads.split(",")]
@@ -96,37 +118,56 @@ def main(argv=None):
     steps = {"W1": a.w1_steps, "W2": a.w2_steps}
     names = a.only or sorted(WORKLOADS)
     res = {}
+    load0 = os.getloadavg() if hasattr(os, "getloadavg") else None
     with tempfile.TemporaryDirectory(prefix="run_w_") as work:
+        runs, data = {}, {}
         for name in names:
-            w = WORKLOADS[name]
-            packing = os.path.join(BENCH, w["packing"])
-            runs = {f"ours_{t}t": [] for t in threads}
+            runs[name] = {f"ours_{t}t": [] for t in threads}
             if lmp:
-                runs["lammps"] = []
-                data = lammps_data(packing, w["box_m"], work)
-            for rep in range(a.reps):
+                runs[name]["lammps"] = []
+                data[name] = lammps_data(os.path.join(BENCH, WORKLOADS[name]["packing"]),
+                                         WORKLOADS[name]["box_m"], work)
+            if not a.no_pair and name == "W1":
+                runs[name]["pair"] = []
+        # repetitions outermost, so that every ratio, W1 -> W2 included, compares runs
+        # that saw the same stretch of machine noise
+        for rep in range(a.reps):
+            for name in names:
+                w = WORKLOADS[name]
+                packing = os.path.join(BENCH, w["packing"])
                 for t in threads:
                     r = run_ours(packing, w["box_m"], steps[name], t)
-                    runs[f"ours_{t}t"].append(r)
+                    runs[name][f"ours_{t}t"].append(r)
+                    extra = (f", {r.get('n_serial_cycles', 0)} serial cycles"
+                             if t > 1 else "")
                     print(f"{name} rep {rep + 1}: ours {t} thread(s) "
                           f"{r['particle_steps_per_s']:.3e} particle-steps/s "
                           f"(wall {r['wall_s']:.2f} s, compile {r['compile_s']:.1f} s, "
-                          f"coordination {r['mean_coordination']:.2f})", flush=True)
+                          f"coordination {r['mean_coordination']:.2f}{extra})", flush=True)
+                if "pair" in runs[name]:
+                    two = run_pair(packing, w["box_m"], steps[name])
+                    tot = sum(r["particle_steps_per_s"] for r in two)
+                    runs[name]["pair"].append({"particle_steps_per_s": tot, "runs": two})
+                    print(f"{name} rep {rep + 1}: two concurrent one-thread runs, summed "
+                          f"{tot:.3e} particle-steps/s", flush=True)
                 if lmp:
-                    r = run_lammps(lmp, data, w["box_m"], steps[name], work, None)
-                    runs["lammps"].append(r)
+                    r = run_lammps(lmp, data[name], w["box_m"], steps[name], work, None)
+                    runs[name]["lammps"].append(r)
                     print(f"{name} rep {rep + 1}: LAMMPS {r['particle_steps_per_s']:.3e} "
                           f"particle-steps/s (wall {r['wall_s']:.2f} s, coordination "
                           f"{r['mean_coordination']})", flush=True)
-            med = {k: median([r["particle_steps_per_s"] for r in v]) for k, v in runs.items()}
-            res[name] = {"runs": runs, "median_particle_steps_per_s": med,
-                         "n_balls": runs["ours_1t"][0]["n_balls"], "steps": steps[name]}
+        for name in names:
+            med = {k: median([r["particle_steps_per_s"] for r in v])
+                   for k, v in runs[name].items()}
+            res[name] = {"runs": runs[name], "median_particle_steps_per_s": med,
+                         "n_balls": runs[name]["ours_1t"][0]["n_balls"],
+                         "steps": steps[name]}
     # ---- summary
     print()
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     print(f"medians of {a.reps} runs, particle-steps/s (machine: {os.cpu_count()} CPUs"
-          + (f", load average at the end {load[0]:.2f} {load[1]:.2f} {load[2]:.2f})"
-             if load else ")"))
+          + (f", load average at the start {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f},"
+             f" at the end {load[0]:.2f} {load[1]:.2f} {load[2]:.2f})" if load else ")"))
     summary = {}
     for name in names:
         med = res[name]["median_particle_steps_per_s"]
@@ -140,7 +181,10 @@ def main(argv=None):
         for t in threads[1:]:
             summary[f"{name}_{t}t_over_1t"] = med[f"ours_{t}t"] / med["ours_1t"]
             line.append(f"{t}t/1t {summary[f'{name}_{t}t_over_1t']:.2f}")
-        print("  " + ", ".join(line))
+        if "pair" in med:
+            summary[f"{name}_pair_over_1t"] = med["pair"] / med["ours_1t"]
+            line.append(f"two concurrent 1t runs/1t {summary[f'{name}_pair_over_1t']:.2f}")
+        print("  " + line[0] + " " + ", ".join(line[1:]))
     if "W1" in res and "W2" in res:
         for who in ["ours_1t"] + (["lammps"] if lmp else []):
             m1 = res["W1"]["median_particle_steps_per_s"][who]
@@ -151,7 +195,8 @@ def main(argv=None):
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"workloads": res, "summary": summary, "reps": a.reps,
-                       "threads": threads, "cpus": os.cpu_count(), "loadavg_end": load},
+                       "threads": threads, "cpus": os.cpu_count(), "loadavg_start": load0,
+                       "loadavg_end": load},
                       f, indent=1)
     return 0
 

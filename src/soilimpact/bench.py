@@ -7,7 +7,9 @@ Prints ONE JSON line: ``particle_steps_per_s`` (= n_balls * steps / wall_s), ``n
 set-up: a short warm-up run on a copy of the model, excluded from ``wall_s``),
 ``mean_coordination`` (ball-ball contacts per ball at the end, as LAMMPS's
 ``contact/atom`` averaged), plus ``n_pairs`` (Verlet pairs), ``n_rebuilds``, ``setup_s``,
-``numba_threads`` and ``threading_layer``. ``--threads T`` runs the engine's
+``numba_threads``, ``threading_layer``, and for threaded runs ``n_rebalances`` (re-cuts of
+the threads' ranges) and ``n_serial_cycles`` (cycles the threaded kernels ran on one thread
+because the threads measured slower, see ``dem/kernels.py``). ``--threads T`` runs the engine's
 deterministic T-range decomposition (``Simulation(threads=T)``, numba threads), whose
 results are bit-identical to one thread's.
 
@@ -115,6 +117,8 @@ def run_benchmark(packing, steps, threads=1, box_m=0.02, n_max=None, warmup_step
         "mean_coordination": float(per_ball.mean()) if n else 0.0,
         "n_pairs": int(sim.model.pair_i.shape[0]),
         "n_rebuilds": int(sim.n_rebuilds),
+        "n_rebalances": int(sim.n_rebalances),
+        "n_serial_cycles": int(sim.n_serial_cycles),
         "packing": os.path.basename(str(packing)),
         "numba_threads": int(numba.get_num_threads()),
         "threading_layer": _threading_layer(threads),
