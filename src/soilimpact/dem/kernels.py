@@ -45,7 +45,12 @@ then over blocks in order. None of this depends on the thread count:
   contribution to j scattered then (it precedes every other term of j's sum, as its pair
   index is below all of j's own pairs) and kept for i. Then each thread, without
   touching any ball outside its range, runs ``range_step`` over its range: the very same
-  code and summation order as the serial sweep. One parallel region per cycle.
+  code and summation order as the serial sweep. One parallel region per cycle
+  (``ranges_parallel``). Since no bit depends on where the cuts are, nor on whether a
+  cycle runs in parallel at all, the schedule adapts to the machine: the cuts move every
+  ``Simulation.rebalance_every`` cycles from the measured time of each range
+  (``rebalance``), and a cycle runs serially when the threads measure slower than one
+  thread (a vCPU taken by another process; see PROBE_SERIAL).
 
 So any thread count gives the same bits (tests/test_bench.py), and the same trajectory as
 the reference loop; only the energy sums are associated differently (per block).
