@@ -141,7 +141,7 @@ class Simulation:
         # cycles between two re-cuts of the threads' ranges from their measured times
         # (0: the static cut of kernels.thread_bounds); the results do not depend on it
         self.rebalance_every = 32
-        self._sched = np.zeros(6)          # the kernels' parallel/serial schedule state
+        self._sched = np.zeros(7)          # the kernels' parallel/serial schedule state
         self.n_serial_cycles = 0           # cycles run serially by the threaded kernels
         self.lost_bonds = 0
         if threads is None:

@@ -82,11 +82,13 @@ NBS = 16
 # and a thread whose vCPU is taken by another process stalls the cycle for a whole time
 # slice (measured: 2-thread W1 down to 0.06x one thread). So advance_parallel times its
 # cycles (windows of Simulation.rebalance_every cycles, medians), runs a window serially
-# now and then and whenever the threads are slower than one, and then stays serial for
+# now and then (ever more rarely while the threads win) and whenever the threads are
+# slower than that serial window was, and then stays serial for
 # 1, 2, 4, ... MAX_SERIAL windows before it tries the threads again; a parallel window
 # with SLOW_ABORT cycles slower than two serial ones ends at once. Serial or parallel,
 # the bits are the same.
-PROBE_SERIAL = 64
+PROBE_SERIAL = 16       # parallel windows between two serial ones, doubled (up to
+PROBE_SERIAL_MAX = 1024 # PROBE_SERIAL_MAX) each time the serial one is slower
 MAX_SERIAL = 64
 SLOW_ABORT = 3          # parallel cycles slower than two serial ones that end a window
 
@@ -1356,6 +1358,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     nwin = np.int64(sched[3])                      # windows since the last serial one
     nser = np.int64(sched[4])                      # serial windows in a row
     backoff = max(1, np.int64(sched[5]))           # ... before the threads are tried again
+    probe = max(PROBE_SERIAL, np.int64(sched[6]))  # parallel windows between serial ones
     nslow = 0                                      # slow parallel cycles in this window
     wstart = 0                                     # first cycle of this window
     done = 0
@@ -1450,9 +1453,9 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                     bounds = nbnd
                     xlist = cross_pairs(pair_i, pair_j, bounds)
                     xbuf = np.zeros((xlist.shape[0], NX))
-                # a serial window: the first time, every PROBE_SERIAL windows, and when
+                # a serial window: the first time, every `probe` windows, and when
                 # the threads are slower than one (a vCPU taken by other processes)
-                if med_ser == 0.0 or nwin >= PROBE_SERIAL or med_par > med_ser:
+                if med_ser == 0.0 or nwin >= probe or med_par > med_ser:
                     par = False
                     nwin = 0
                     if med_par > med_ser > 0.0:
@@ -1462,16 +1465,20 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                 med_ser = med
                 nser += 1
                 if med_par == 0.0 or med_par < med_ser:
-                    par = True                     # the threads are faster (or untried)
-                    backoff = 1
-                elif nser >= backoff:
-                    par = True                     # try the threads again
+                    par = True                     # the threads are faster (or untried):
+                    backoff = 1                    # ... the next serial window later
+                    probe = min(2 * probe, PROBE_SERIAL_MAX)
+                else:
+                    probe = PROBE_SERIAL
+                    if nser >= backoff:
+                        par = True                 # try the threads again
     sched[0] = 0.0 if par else 1.0
     sched[1] = med_par
     sched[2] = med_ser
     sched[3] = nwin
     sched[4] = nser
     sched[5] = backoff
+    sched[6] = probe
     if done > 0:
         energy[1] = strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout,
                                   wc_ball, bw_w, wk, wshear)
