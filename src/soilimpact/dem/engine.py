@@ -114,7 +114,11 @@ class Simulation:
     given; skin_m: Verlet skin; max_overlap_fraction: blow-up guard. energy and
     restore_dt_s resume a saved run (io.load_state) without recomputing anything.
     threads: numba threads for the cycle (None: the environment variable
-    ``SOILIMPACT_THREADS``, else 1); results are bit-identical for any thread count.
+    ``SOILIMPACT_THREADS``, else 1); results are bit-identical for any thread count. With
+    threads, the ball ranges are re-cut from their measured times every ``rebalance_every``
+    cycles (attribute, default 32; 0: static ranges, always parallel) and cycles run on one
+    thread while the threads measure slower (``n_rebalances``, ``n_serial_cycles`` count
+    both); this changes no bit either.
     Changes made to the model between calls (radii, masses, inertias, walls, bonds,
     velocities, parameters, added or removed balls) are picked up by the next call; balls
     moved by hand by more than half a skin need ``rebuild()``, as in the reference loop.

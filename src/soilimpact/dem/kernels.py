@@ -132,7 +132,8 @@ def prefetch(typingctx, arr, row, col):
 @intrinsic
 def cycle_counter(typingctx):
     """The CPU's time-stamp counter (``llvm.readcyclecounter``: rdtsc on x86-64; 0 where
-    the target has none). Used only to balance the threads' ranges, never in results."""
+    the target has none: then the threads keep the static schedule). Used only to
+    schedule the threads, never in results."""
     def codegen(context, builder, signature, args):
         fnty = ir.FunctionType(ir.IntType(64), [])
         fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.readcyclecounter")
@@ -1444,7 +1445,9 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
             nslow = 0
             # end of a window: the threads' cut, and parallel or serial for the next one
             med = np.median(tstep.astype(np.float64))
-            if par:
+            if med <= 0.0:
+                par = True                         # no cycle counter: always parallel
+            elif par:
                 med_par = med
                 nwin += 1
                 changed, nbnd = rebalance(bounds, tcyc, iptr, bw_ptr, nb)
