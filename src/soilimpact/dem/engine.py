@@ -114,7 +114,11 @@ class Simulation:
     given; skin_m: Verlet skin; max_overlap_fraction: blow-up guard. energy and
     restore_dt_s resume a saved run (io.load_state) without recomputing anything.
     threads: numba threads for the cycle (None: the environment variable
-    ``SOILIMPACT_THREADS``, else 1); results are bit-identical for any thread count.
+    ``SOILIMPACT_THREADS``, else 1); results are bit-identical for any thread count. With
+    threads, the ball ranges are re-cut from their measured times every ``rebalance_every``
+    cycles (attribute, default 32; 0: static ranges, always parallel) and cycles run on one
+    thread while the threads measure slower (``n_rebalances``, ``n_serial_cycles`` count
+    both); this changes no bit either.
     Changes made to the model between calls (radii, masses, inertias, walls, bonds,
     velocities, parameters, added or removed balls) are picked up by the next call; balls
     moved by hand by more than half a skin need ``rebuild()``, as in the reference loop.
@@ -137,6 +141,12 @@ class Simulation:
         self.fmag = np.zeros(model.n_balls)
         self.n_rebuilds = 0
         self.n_wall_rebuilds = 0
+        self.n_rebalances = 0              # re-cuts of the threads' ball ranges (kernels)
+        # cycles between two re-cuts of the threads' ranges from their measured times
+        # (0: the static cut of kernels.thread_bounds); the results do not depend on it
+        self.rebalance_every = 32
+        self._sched = np.zeros(7)          # the kernels' parallel/serial schedule state
+        self.n_serial_cycles = 0           # cycles run serially by the threaded kernels
         self.lost_bonds = 0
         if threads is None:
             threads = int(os.environ.get("SOILIMPACT_THREADS", "1") or 1)
@@ -278,7 +288,12 @@ class Simulation:
             # the balls are cut into `threads` ranges whatever numba's thread count (the
             # bits do not depend on either); numba cannot run more than NUMBA_NUM_THREADS
             numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-            return kn.advance_parallel(threads, *args)
+            res = kn.advance_parallel(threads, self.rebalance_every, self._sched, *args)
+            self.n_serial_cycles += int(k["nl"][0])
+            k["nl"][0] = 0
+            self.n_rebalances += int(k["nl"][1])
+            k["nl"][1] = 0
+            return res
         return kn.advance_serial(*args)
 
     def _advance_reference(self, n):
