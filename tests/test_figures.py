@@ -337,11 +337,13 @@ def test_report_captions_render_cleanly(tmp_path):
     repo = Path(__file__).resolve().parents[1]
     config = yaml.safe_load((repo / "config" / "ci.yaml").read_text())
     (tmp_path / "provenance.txt").write_text("numpy==1\n")
-    snakemake = SimpleNamespace(config=config, params=SimpleNamespace(paper=PAPER, si=SI),
+    snakemake = SimpleNamespace(config=config, params=SimpleNamespace(
+                                    paper=PAPER, si=SI, calibration=config["calibration"]),
                                 output=SimpleNamespace(txt=str(tmp_path / "provenance.txt")))
     env = jinja2.Environment(undefined=jinja2.StrictUndefined)
     # the link targets Snakemake appends to every caption (one per category)
-    links = "\n\n" + "".join(f".. _{c}: javascript:void(0)\n" for c in ("Figures", "Tables", "Provenance"))
+    links = "\n\n" + "".join(f".. _{c}: javascript:void(0)\n"
+                             for c in ("Figures", "Tables", "Provenance", "Calibration"))
     captions = sorted((repo / "workflow" / "report").glob("*.rst"))
     assert {"workflow.rst", "fig4.rst", "fig5.rst", "fig6.rst", "comparison.rst", "claims.rst",
             "provenance.rst"} <= {p.name for p in captions}

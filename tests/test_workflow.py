@@ -156,8 +156,12 @@ def test_duncan_chang_calibration_of_the_column(study):
     confined = dc["tests"][1]
     # the servo holds the confining stress during the loading
     assert confined["sigma3_measured_mean_Pa"] == pytest.approx(5000.0, rel=0.1)
-    assert dc["theory"]["sigma3_Pa"] == 0.0 and dc["theory"]["rho_kg_m3"] == 1800.0
-    assert dc["theory"]["a_per_Pa"] is not None or dc["theory"]["note"]
+    th = dc["theory"]
+    assert th["rho_kg_m3"] == 1800.0
+    if th["sigma3_Pa"] != 0.0:               # the unconfined test had no hyperbola
+        assert th["preferred_sigma3_Pa"] == 0.0 and "stands in" in th["note"]
+        assert th["sigma3_Pa"] == 5000.0 and th["a_per_Pa"] == confined["a_per_Pa"]
+    assert th["a_per_Pa"] is not None or th["note"]
     assert len(dc["rate_checks"]) == 1
     assert dc["units"]["a_per_Pa"] == "1/Pa" and "code_version" in dc
     for t in ("s0Pa_main", "s5000Pa_main", "s0Pa_ratecheck"):
