@@ -330,7 +330,10 @@ def local_run(cluster, tmp_path_factory):
 
 
 # ------------------------------------------------------------- comparing the outputs
-WALL_CLOCK = re.compile(r"(^|_)wall(_s)?$|time_utc|timestamp|hostname|^host$|^date$")
+# also the byte hash of the column a calibration test read: the column file holds paths
+# under its own outdir, so its bytes (not its contents once the outdir is replaced) differ
+WALL_CLOCK = re.compile(r"(^|_)wall(_s)?$|time_utc|timestamp|hostname|^host$|^date$"
+                        r"|^column_sha256$")
 
 
 def _norm(x, outdir):
