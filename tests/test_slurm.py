@@ -330,8 +330,9 @@ def local_run(cluster, tmp_path_factory):
 
 
 # ------------------------------------------------------------- comparing the outputs
-# also the byte hash of the column a calibration test read: the column file holds paths
-# under its own outdir, so its bytes (not its contents once the outdir is replaced) differ
+# also the byte hash of the column a calibration test read: the column file records its
+# packing's wall time (attribute qa, wall_s), so its bytes differ from run to run while its
+# contents, compared without wall-clock fields, do not
 WALL_CLOCK = re.compile(r"(^|_)wall(_s)?$|time_utc|timestamp|hostname|^host$|^date$"
                         r"|^column_sha256$")
 
