@@ -78,7 +78,7 @@ impact:                         # protocol step 4 (STUDY §3)
   rest_velocity_m_s: 0.005      # column "at rest": max ball speed below this
 
 calibration:                    # issue 8: Duncan-Chang a, b measured on the DEM column (not in the paper)
-  sigma3_Pa: [0, 5000]          # confining stresses of the virtual compression tests (0 = unconfined); add e.g. 20000 for a third (one more ~1.1M-cycle job)
+  sigma3_Pa: [0, 5000, 20000]   # confining stresses of the virtual compression tests (0 = unconfined)
   theory_sigma3_Pa: 0           # the test whose a, b give the calibrated theory curve (0: unconfined, as under impact; without a fit there, the nearest sigma3 with one stands in)
   platen_speed_m_s: 0.05        # strain control: platen speed (quasi-static check below)
   rate_check_speed_factor: 2.0  # the theory's test is repeated at this multiple of the platen speed
