@@ -151,6 +151,18 @@ def test_comparison_falls_back_to_the_config_length():
     assert frame.loc[0, "axial_theory_si_mm"] == pytest.approx(eps1_by_hand(1, SI) * 40.0)
 
 
+def test_comparison_averages_the_replicates_and_adds_the_calibrated_theory():
+    a, b = synthetic_metrics(2.0, 0.30, 0.70), synthetic_metrics(2.0, 0.34, 0.66)
+    cal = {"a": 1.4e-7, "b": 7.0e-5, "rho": 1800.0}
+    frame = comparison_frame([a, b], PAPER, SI, 40.0, calibrated=cal)
+    assert len(frame) == 1 and frame.loc[0, "n_replicates"] == 2
+    assert frame.loc[0, "eps1_dem"] == pytest.approx(0.32)
+    assert frame.loc[0, "eps1_dem_std"] == pytest.approx(0.04 / math.sqrt(2))   # ddof = 1
+    assert frame.loc[0, "d0_over_d_dem"] == pytest.approx(0.68)
+    assert frame.loc[0, "eps1_theory_calibrated"] == pytest.approx(eps1_by_hand(2.0, cal))
+    assert math.isnan(comparison_frame([a], PAPER, SI, 40.0).loc[0, "eps1_theory_calibrated"])
+
+
 def test_a_stale_theory_table_is_refused():
     t1 = table1(PAPER["a"], PAPER["b"], PAPER["rho"], VELOCITIES, "paper")
     check_table1(t1, PAPER)

@@ -15,8 +15,10 @@ top and driven down at ``platen_speed_m_s`` (strain control) to ``max_axial_stra
 * sigma3 = 0: unconfined compression (the column's sides are free, as under impact).
 * sigma3 > 0: a frictionless cylindrical wall around the column is servo-controlled to
   hold a radial stress sigma3 (its radius is moved by alpha * (p - sigma3) A / k, the
-  PFC servo law, every ``servo_interval_steps`` cycles). Before shearing, the platen is
-  servo-controlled to sigma3 too (isotropic consolidation), then driven as above.
+  PFC servo law, plus an integral term, every ``servo_interval_steps`` cycles). The
+  lateral stress is settled first, with the platen at rest on the top; then the platen
+  comes down, first raising sigma1 to sigma3, and the strain is counted from where the
+  deviator q = sigma1 - sigma3 turns positive (the isotropic state).
 
 Stresses. sigma1 = platen force / A; A = pi R^2 with R the confining wall's radius
 (sigma3 > 0) or the column's outer radius at the start divided by sqrt(1 - eps)
@@ -46,6 +48,7 @@ import numpy as np
 from . import measure
 from .atomic import atomic_write
 from .dem import Simulation
+from .dem.contact import ball_wall_stiffness
 from .dem.io import load_state
 
 log = logging.getLogger("soilimpact.calibration")
@@ -65,8 +68,9 @@ ORIGIN_RECORDS = 5
 
 # ------------------------------------------------------------------------ measurement
 def wall_normal_stiffness(radius_m, emod_Pa):
-    """PFC deformability method, ball-wall: kn = A E*/L with rbar = L = R -> pi R E*."""
-    return math.pi * np.asarray(radius_m) * emod_Pa
+    """Ball-wall normal stiffness of the contact law (``contact.ball_wall_stiffness``) for an
+    array of radii: the deformability method's kn is proportional to R (pi R E*)."""
+    return ball_wall_stiffness(1.0, float(emod_Pa), 1.0)[0] * np.asarray(radius_m)
 
 
 def cylinder_pressure(pos_m, radius_m, wall_radius_m, height_m, emod_Pa):
@@ -83,14 +87,6 @@ def cylinder_pressure(pos_m, radius_m, wall_radius_m, height_m, emod_Pa):
     k = wall_normal_stiffness(radius_m[touch], emod_Pa)
     force = float(np.sum(k * overlap[touch]))
     return force / (2.0 * math.pi * wall_radius_m * height_m), float(k.sum())
-
-
-def plane_stiffness(pos_m, radius_m, z_plane_m, emod_Pa):
-    """Total normal stiffness of the balls touching a horizontal plane at z_plane_m from
-    below (the platen); at least that of one mean ball, so a servo step stays bounded."""
-    touch = pos_m[:, 2] + radius_m > z_plane_m
-    r = radius_m[touch] if touch.any() else np.array([radius_m.mean()])
-    return float(wall_normal_stiffness(r, emod_Pa).sum())
 
 
 # ------------------------------------------------------------------------------- test
@@ -233,10 +229,6 @@ def compression_test(column_path, sigma3_Pa, cal, dem_si, progress_s=None, speed
              "deviator_Pa": [s1 - (sigma3_Pa if confined else 0.0) for s1 in raw["sigma1_Pa"][o:]],
              "wall_radius_m": raw["wall_radius_m"][o:], "height_m": raw["height_m"][o:],
              "n_bonds": raw["n_bonds"][o:]}
-    # deviator against the measured lateral stress (the servo holds it within a few %)
-    if confined:
-        curve["deviator_measured_Pa"] = [s1 - s3 for s1, s3 in zip(curve["sigma1_Pa"],
-                                                                     curve["sigma3_Pa"])]
     load_steps = m.step - start
     d_mean = 2.0 * r_mean
     rho_s = float(np.sum(m.mass_kg[m.body < 0]) / np.sum(4.0 / 3.0 * math.pi

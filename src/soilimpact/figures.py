@@ -44,7 +44,8 @@ def _parameter_text(convention: str, p: Mapping[str, float]) -> str:
     return f"a = {p['a']:.3g} 1/Pa, b = {p['b']:.3g} 1/Pa, ρ = {p['rho']:g} kg/m³"
 
 
-def _figure(figsize) -> Figure:
+def new_figure(figsize) -> Figure:
+    """A constrained-layout Figure on the Agg canvas (no pyplot)."""
     fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -74,7 +75,7 @@ def _theory_vs_dem(metrics_list, paper, si, v_max_m_s, *, column, dem_keys, ylab
     over the replicates with an error bar of one standard deviation (when there are two
     or more). The SI panel also has the curve with a, b measured on the DEM material
     (``calibrated``: {"a", "b", "rho"}), or says why there is none."""
-    fig = _figure((11, 5.2))
+    fig = new_figure((11, 5.2))
     axes = fig.subplots(1, 2)
     groups = by_velocity(metrics_list)
     v_dem = np.array([v for v, _ in groups])
@@ -222,7 +223,7 @@ def plot_fig4(snapshots: Sequence[dict | None], metrics_list: Sequence[dict], pn
     n = len(metrics_list)
     if len(snapshots) != n:
         raise ValueError(f"{len(snapshots)} snapshots for {n} metrics files")
-    fig = _figure((2.4 * n + 1.2, 12))
+    fig = new_figure((2.4 * n + 1.2, 12))
     grid = fig.add_gridspec(3, n + 1, height_ratios=[4.6, 2.2, 2.0], width_ratios=[1] * n + [0.08])
     present = [s for s in snapshots if s is not None]
     disp_mm = [np.linalg.norm(s["displacement_m"], axis=1) * 1e3 for s in present]
@@ -337,7 +338,7 @@ def plot_calibration(tests: Sequence[dict], result: Mapping, png_path, pdf_path,
     """
     from soilimpact.calibration import hyperbola
 
-    fig = _figure((11, 5.0))
+    fig = new_figure((11, 5.0))
     ax_q, ax_t = fig.subplots(1, 2)
     fits = {r["sigma3_target_Pa"]: r for r in result["tests"]}
     notes = []

@@ -32,6 +32,7 @@ With a checkpoint path the run is saved every ``dem.checkpoint_interval_steps`` 
 (``ImpactCheckpointer``), a job started again resumes from it bit-identically, and the
 checkpoint is deleted once the outputs are in place.
 """
+import contextlib
 import json
 import logging
 import math
@@ -852,8 +853,10 @@ def _json_default(o):
 WALL_CLOCK_KEYS = ("wall_s",)
 
 
-def write_run(path, run, attrs):
-    """run.h5: /timeseries, /snapshots/<label>, provenance attributes; atomic."""
+@contextlib.contextmanager
+def _run_file(path, attrs):
+    """An open run.h5 at a temporary name with the format and provenance attributes
+    (non-scalars as JSON); renamed onto ``path`` when the block ends without error."""
     path = os.fspath(path)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     tmp = f"{path}.tmp{os.getpid()}"
@@ -865,28 +868,34 @@ def write_run(path, run, attrs):
             for k, v in attrs.items():
                 f.attrs[k] = v if isinstance(v, (str, int, float, np.number)) else \
                     json.dumps(v, default=_json_default)
-            f.attrs["events"] = json.dumps(run.events)
-            f.attrs["stop_reason"] = run.stop_reason
-            f.attrs["free_flight_skipped_s"] = run.free_flight_skipped_s
-            f.attrs["n_column_balls"] = run.n_column
-            f.attrs["energy_start_J"] = json.dumps(en.as_dict(run.energy_start))
-            f.attrs["energy_end_J"] = json.dumps(en.as_dict(run.energy_end))
-            g = f.create_group("timeseries")
-            for k, v in run.series.items():
-                g.create_dataset(k, data=v).attrs["unit"] = SERIES_UNITS.get(k, _unit(k))
-            sg = f.create_group("snapshots")
-            for label, snap in run.snapshots.items():
-                h = sg.create_group(label)
-                h.attrs["time_s"] = snap["time_s"]
-                h.attrs["step"] = snap["step"]
-                for k, v in snap.items():
-                    if isinstance(v, np.ndarray):
-                        h.create_dataset(k, data=v).attrs["unit"] = _unit(k)
-            f.attrs["complete"] = 1
+            yield f
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
+
+
+def write_run(path, run, attrs):
+    """run.h5: /timeseries, /snapshots/<label>, provenance attributes; atomic."""
+    with _run_file(path, attrs) as f:
+        f.attrs["events"] = json.dumps(run.events)
+        f.attrs["stop_reason"] = run.stop_reason
+        f.attrs["free_flight_skipped_s"] = run.free_flight_skipped_s
+        f.attrs["n_column_balls"] = run.n_column
+        f.attrs["energy_start_J"] = json.dumps(en.as_dict(run.energy_start))
+        f.attrs["energy_end_J"] = json.dumps(en.as_dict(run.energy_end))
+        g = f.create_group("timeseries")
+        for k, v in run.series.items():
+            g.create_dataset(k, data=v).attrs["unit"] = SERIES_UNITS.get(k, _unit(k))
+        sg = f.create_group("snapshots")
+        for label, snap in run.snapshots.items():
+            h = sg.create_group(label)
+            h.attrs["time_s"] = snap["time_s"]
+            h.attrs["step"] = snap["step"]
+            for k, v in snap.items():
+                if isinstance(v, np.ndarray):
+                    h.create_dataset(k, data=v).attrs["unit"] = _unit(k)
+        f.attrs["complete"] = 1
 
 
 #: the measures a blown-up run cannot give (all null, with the reason)
@@ -913,22 +922,9 @@ def blowup_outputs(err, v0_m_s, sections, col_cfg, meta, code_version, metrics_p
              "column_config": col_cfg, "seed": meta.get("seed", -1),
              "code_version": code_version, "stop_reason": "blowup",
              "blowup_message": str(err)}
-    path = os.fspath(run_path)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = f"{path}.tmp{os.getpid()}"
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["format"] = RUN_FORMAT
-            f.attrs["format_version"] = 1
-            for k, v in attrs.items():
-                f.attrs[k] = v if isinstance(v, (str, int, float)) else \
-                    json.dumps(v, default=_json_default)
-            f.attrs["complete"] = 0               # no time series: not a finished impact
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    write_xdmf(path, os.fspath(xdmf_path), [])
+    with _run_file(run_path, attrs) as f:
+        f.attrs["complete"] = 0                   # no time series: not a finished impact
+    write_xdmf(os.fspath(run_path), os.fspath(xdmf_path), [])
     write_metrics(metrics_path, _clean(metrics))
     return metrics
 

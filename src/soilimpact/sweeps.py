@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from .atomic import atomic_write
-from .figures import _figure
+from .figures import new_figure
 from .plots import save_figure
 from .results import by_velocity, note, value
 from .tables import markdown_table
@@ -182,7 +182,7 @@ def plot_inverse(frame: pd.DataFrame, variant_metrics: Mapping[str, Sequence[dic
                  table1: pd.DataFrame, png_path, pdf_path) -> None:
     """Left: misfit against cb_tenf, one line per friction (zero velocity: filled; end of
     run: open). Right: eps1(v0) of every point against Table 1."""
-    fig = _figure((11, 5.0))
+    fig = new_figure((11, 5.0))
     ax_m, ax_e = fig.subplots(1, 2)
     for k, (fric, g) in enumerate(frame.groupby("fric")):
         g = g.sort_values("cb_tenf_N")
@@ -212,4 +212,4 @@ def plot_inverse(frame: pd.DataFrame, variant_metrics: Mapping[str, Sequence[dic
     ax_e.legend(fontsize=6, ncol=2)
     fig.suptitle("Inverse sweep: DEM materials against the paper's Table 1\n"
                  + inverse_verdict(frame), fontsize=8)
-    save_figure(fig, png_path, pdf_path)
+    savenew_figure(fig, png_path, pdf_path)

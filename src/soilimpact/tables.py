@@ -159,12 +159,12 @@ def comparison_frame(metrics_list: Sequence[Mapping], paper: Mapping[str, float]
                      theory.end_diameter_ratio(v0, p["a"], p["b"], p["rho"], c))
               for name, p, c in conventions}
         th.setdefault("calibrated", (float("nan"), float("nan")))
-        dem = {k: _num(ensemble(ms, k)[0]) for k in _DEM_KEYS}
-        std = {k: _num(ensemble(ms, k)[1]) for k in ("eps1", "d0_over_d", "eps1_at_end",
-                                                      "d0_over_d_at_end")}
-        at_end = {k: _num(ensemble(ms, k)[0]) for k in ("eps1_at_end", "d0_over_d_at_end")}
-        d0 = _num(ensemble(ms, "d0_mm")[0])
-        n_spl = ensemble(ms, "n_splashed")[0]
+        stats = {k: ensemble(ms, k) for k in (*_DEM_KEYS, "eps1_at_end", "d0_over_d_at_end",
+                                               "d0_mm", "n_splashed", "splashed_mass_fraction")}
+        dem = {k: _num(mean) for k, (mean, _, _) in stats.items()}
+        std = {k: _num(sd) for k, (_, sd, _) in stats.items()}
+        d0 = dem["d0_mm"]
+        n_spl = stats["n_splashed"][0]
         rows.append({
             "v0_m_s": v0, "L0_mm": L0,
             "eps1_theory_paper": th["paper"][0], "eps1_theory_si": th["si"][0],
@@ -183,11 +183,11 @@ def comparison_frame(metrics_list: Sequence[Mapping], paper: Mapping[str, float]
             "d0_mm": d0, "d_dem_mm": dem["d_mm"],
             "d_theory_paper_mm": d0 / th["paper"][1], "d_theory_si_mm": d0 / th["si"][1],
             "n_splashed": pd.NA if n_spl is None else int(round(n_spl)),
-            "splashed_mass_fraction": _num(ensemble(ms, "splashed_mass_fraction")[0]),
+            "splashed_mass_fraction": dem["splashed_mass_fraction"],
             "n_replicates": len(ms),
             "eps1_dem_std": std["eps1"], "d0_over_d_dem_std": std["d0_over_d"],
-            "eps1_dem_at_end": at_end["eps1_at_end"], "eps1_dem_at_end_std": std["eps1_at_end"],
-            "d0_over_d_dem_at_end": at_end["d0_over_d_at_end"],
+            "eps1_dem_at_end": dem["eps1_at_end"], "eps1_dem_at_end_std": std["eps1_at_end"],
+            "d0_over_d_dem_at_end": dem["d0_over_d_at_end"],
             "d0_over_d_dem_at_end_std": std["d0_over_d_at_end"],
             "eps1_theory_calibrated": th["calibrated"][0],
             "eps1_diff_calibrated": dem["eps1"] - th["calibrated"][0],
