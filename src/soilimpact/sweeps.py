@@ -212,4 +212,4 @@ def plot_inverse(frame: pd.DataFrame, variant_metrics: Mapping[str, Sequence[dic
     ax_e.legend(fontsize=6, ncol=2)
     fig.suptitle("Inverse sweep: DEM materials against the paper's Table 1\n"
                  + inverse_verdict(frame), fontsize=8)
-    savenew_figure(fig, png_path, pdf_path)
+    save_figure(fig, png_path, pdf_path)
