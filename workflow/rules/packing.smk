@@ -19,7 +19,11 @@ rule packing:
         checkpoint=out("packing/column.ckpt.h5"),
     log:
         out("logs/packing.log"),
-    threads: 1
+    # The study's packing runs alone and gates every impact and compression test, so it
+    # takes two cores where it has them (the engine's threads give the same bits for any
+    # count; measured here: 2 threads 1.6-1.8x one on an idle 2-core machine, more threads
+    # not measured). Variant packings, many at a time, run one thread each (variants.smk).
+    threads: 2                  # (Snakemake gives fewer when --cores is smaller)
     resources:
         # measured: ~0.3 GB and 18 min for the full 5225-ball column on one (shared) core
         # (docs/results); ci (464 balls): 0.19 GB peak RSS. A retried job gets `attempt`

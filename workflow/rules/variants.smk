@@ -50,6 +50,7 @@ use rule packing as packing_variant with:
         checkpoint=out("variants/{variant}/packing/column.ckpt.h5"),
     log:
         out("logs/variants/{variant}/packing.log"),
+    threads: 1
 
 
 use rule impact as impact_variant with:
