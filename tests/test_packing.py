@@ -150,6 +150,21 @@ def test_killed_packing_resumes_bit_identical(tmp_path):
         assert qa_a[k] == qa_b[k], k
 
 
+def test_wall_time_of_a_checkpointed_run_is_its_own(tmp_path):
+    """qa wall_s of an uninterrupted run that wrote checkpoints is at most the time it
+    took (it once added the time of its own last checkpoint again)."""
+    from soilimpact.config import si
+    from soilimpact.packing import make_column
+    cfg = tiny_config(tmp_path)
+    cfg["dem"]["checkpoint_interval_steps"] = 1000
+    ckpt = tmp_path / "col.ckpt.h5"
+    t0 = time.perf_counter()
+    _, qa = make_column(si(cfg), checkpoint_path=str(ckpt))
+    elapsed = time.perf_counter() - t0
+    assert ckpt.exists()                     # (make_column leaves it to run_packing)
+    assert 0.0 < qa["wall_s"] <= elapsed
+
+
 def _settle_checkpointed(ckpt):
     """True once a checkpoint was written inside the settling stage (not at its start)."""
     try:

@@ -377,7 +377,9 @@ def make_column(cfg_si, checkpoint_path=None):
     qa["n_fixed"] = int(on_floor.sum())
     qa["n_bonds_after_rest"] = int(model.pair_bonded.sum())
     qa["steps"] = int(model.step)
-    qa["wall_s"] = time.perf_counter() - t_wall + prog.get("wall_s_before", 0.0)
+    # this run's time plus, when it resumed, the killed run's up to its checkpoint (not
+    # prog["wall_s_before"]: this run's own checkpoints rewrite it)
+    qa["wall_s"] = time.perf_counter() - t_wall + (ck.wall_before if ck else 0.0)
     qa["column_top_m"] = column_top(model)
     log.info("column ready: %s", json.dumps(qa))
     return sim, qa
