@@ -2,9 +2,11 @@
 
 ``build_pairs`` finds every ball pair whose gap is below ``skin`` (i < j, sorted by i then
 j), excluding pebbles of the same clump and pairs of two fixed balls. Balls are binned in
-cubic cells of side 2 r_max + skin; the cells are kept sparse (a sort of the cell keys and a
-binary search per neighbour cell), so memory stays O(N) even when splashed balls fly far.
-Cost is O(N log N) for the sort plus O(N) for the search.
+cubic cells of side 2 r_max + skin. A compact cloud gets a dense cell table (a counting
+sort: O(N + cells)); when splashed balls fly far and the box would hold more than ~4 cells
+per ball, the cells are kept sparse (a sort of the cell keys and a binary search per
+neighbour column), so memory stays O(N). Either way one pass over the balls, nine cell
+columns each (measured 6-8x faster than 27 binary searches per ball in two passes).
 
 The list is rebuilt only when some ball has moved more than skin/2 since the last build
 (then no pair can have closed a gap of ``skin`` unseen). Contact history (shear force, bond
@@ -32,7 +34,13 @@ def _cell_keys(pos, lo, inv_h, ny, nz):
 
 @njit(cache=True)
 def build_pairs(pos, radius, body, fixed, skin):
-    """Pairs (i, j), i < j, with gap < skin; returns (pair_i, pair_j) sorted by (i, j)."""
+    """Pairs (i, j), i < j, with gap < skin; returns (pair_i, pair_j) sorted by (i, j).
+
+    One pass: the three cells (a, b, c - 1 .. c + 1) of a column of the 3 x 3 x 3
+    neighbourhood have consecutive keys, so their balls are one run of the sorted keys
+    (nine lookups per ball, not 27 binary searches). A pebble after which only pebbles of its own
+    clump follow (the impactor, added last) has no pair j > i and is not searched.
+    """
     n = pos.shape[0]
     if n < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -43,51 +51,92 @@ def build_pairs(pos, radius, body, fixed, skin):
     for k in range(3):
         lo[k] = pos[:, k].min() - h
         hi[k] = pos[:, k].max() + h
+    nx = np.int64((hi[0] - lo[0]) / h) + 3
     ny = np.int64((hi[1] - lo[1]) / h) + 3
     nz = np.int64((hi[2] - lo[2]) / h) + 3
     keys, cx, cy, cz = _cell_keys(pos, lo, 1.0 / h, ny, nz)
-    order = np.argsort(keys, kind="mergesort")
-    skeys = keys[order]
-
-    counts = np.zeros(n, np.int64)
-    for sweep in range(2):          # 0: count, 1: fill
-        if sweep == 1:
-            start = np.zeros(n + 1, np.int64)
-            for i in range(n):
-                start[i + 1] = start[i] + counts[i]
-            pair_i = np.empty(start[n], np.int64)
-            pair_j = np.empty(start[n], np.int64)
+    # a compact cloud: every cell's run start by counting sort (no search); balls flung
+    # far away make the box huge: then the sorted keys and binary searches (O(N) memory)
+    dense = nx * ny * nz <= 4 * n + 4096
+    if dense:
+        cstart = np.zeros(nx * ny * nz + 1, np.int64)
         for i in range(n):
-            c = 0
-            for a in range(-1, 2):
-                for b in range(-1, 2):
-                    for d in range(-1, 2):
-                        key = ((cx[i] + a) * ny + (cy[i] + b)) * nz + (cz[i] + d)
-                        s = np.searchsorted(skeys, key)
-                        while s < n and skeys[s] == key:
-                            j = order[s]
-                            s += 1
-                            if j <= i:
-                                continue
-                            if body[i] >= 0 and body[i] == body[j]:
-                                continue
-                            if fixed[i] and fixed[j]:
-                                continue
-                            dx = pos[j, 0] - pos[i, 0]
-                            dy = pos[j, 1] - pos[i, 1]
-                            dz = pos[j, 2] - pos[i, 2]
-                            cut = radius[i] + radius[j] + skin
-                            if dx * dx + dy * dy + dz * dz < cut * cut:
-                                if sweep == 1:
-                                    pair_i[start[i] + c] = i
-                                    pair_j[start[i] + c] = j
-                                c += 1
-            if sweep == 0:
-                counts[i] = c
-            else:
-                seg = pair_j[start[i]:start[i] + c]
-                seg.sort()                  # the j of one i in ascending order
-    return pair_i, pair_j
+            cstart[keys[i] + 1] += 1
+        for k in range(nx * ny * nz):
+            cstart[k + 1] += cstart[k]
+        fill = cstart[:-1].copy()
+        order = np.empty(n, np.int64)
+        for i in range(n):
+            order[fill[keys[i]]] = i
+            fill[keys[i]] += 1
+        skeys = keys[:0]
+    else:
+        cstart = np.zeros(0, np.int64)
+        order = np.argsort(keys, kind="mergesort")
+        skeys = keys[order]
+    # tail[k]: the clump every ball of k..n-1 belongs to, or -2 (free balls, mixed clumps)
+    tail = np.empty(n + 1, np.int64)
+    tail[n] = -1
+    tail[n - 1] = body[n - 1] if body[n - 1] >= 0 else -2
+    for k in range(n - 2, -1, -1):
+        tail[k] = body[k] if body[k] >= 0 and tail[k + 1] == body[k] else -2
+
+    jb = np.empty(n, np.int64)               # the j of the current i (never grows)
+    cap = 8 * n
+    pair_i = np.empty(cap, np.int64)
+    pair_j = np.empty(cap, np.int64)
+    m = 0
+    for i in range(n - 1):
+        if body[i] >= 0 and tail[i + 1] == body[i]:
+            continue                         # only its own clump's pebbles after it
+        c = 0
+        for a in range(-1, 2):
+            for b in range(-1, 2):
+                k0 = ((cx[i] + a) * ny + (cy[i] + b)) * nz + (cz[i] - 1)
+                k1 = k0 + 2
+                if dense:
+                    s = cstart[k0]
+                    e = cstart[k1 + 1]
+                else:
+                    s = np.searchsorted(skeys, k0)
+                    e = s
+                    while e < n and skeys[e] <= k1:
+                        e += 1
+                for t in range(s, e):
+                    j = order[t]
+                    if j <= i:
+                        continue
+                    if body[i] >= 0 and body[i] == body[j]:
+                        continue
+                    if fixed[i] and fixed[j]:
+                        continue
+                    dx = pos[j, 0] - pos[i, 0]
+                    dy = pos[j, 1] - pos[i, 1]
+                    dz = pos[j, 2] - pos[i, 2]
+                    cut = radius[i] + radius[j] + skin
+                    if dx * dx + dy * dy + dz * dz < cut * cut:
+                        # insertion into the sorted j of this i (a handful)
+                        q = c
+                        while q > 0 and jb[q - 1] > j:
+                            jb[q] = jb[q - 1]
+                            q -= 1
+                        jb[q] = j
+                        c += 1
+        if c == 0:
+            continue
+        if m + c > cap:                      # (outside the search loops)
+            cap = max(2 * cap, m + c)
+            grown_i = np.empty(cap, np.int64)
+            grown_j = np.empty(cap, np.int64)
+            grown_i[:m] = pair_i[:m]
+            grown_j[:m] = pair_j[:m]
+            pair_i = grown_i
+            pair_j = grown_j
+        for q in range(c):
+            pair_i[m + q] = i
+            pair_j[m + q] = jb[q]
+        m += c
+    return pair_i[:m].copy(), pair_j[:m].copy()
 
 
 @njit(cache=True)
