@@ -25,8 +25,9 @@ rule packing:
     # not measured). Variant packings, many at a time, run one thread each (variants.smk).
     threads: 2                  # (Snakemake gives fewer when --cores is smaller)
     resources:
-        # measured: ~0.3 GB and 18 min for the full 5225-ball column on one (shared) core
-        # (docs/results); ci (464 balls): 0.19 GB peak RSS. A retried job gets `attempt`
+        # measured: ~0.3 GB and 5.3 min for the full 5225-ball column on 2 idle cores
+        # (README "Performance"; ~10 min on one shared core); ci (464 balls): 0.19 GB
+        # peak RSS. A retried job gets `attempt`
         # times as much and resumes its checkpoint.
         mem_mb=lambda wc, attempt: (500 + config["column"]["n_balls"] // 10) * attempt,
         runtime=lambda wc, attempt: (10 + config["column"]["n_balls"] // 200) * attempt,
