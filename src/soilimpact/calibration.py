@@ -50,6 +50,7 @@ from .atomic import atomic_write
 from .dem import Simulation
 from .dem.contact import ball_wall_stiffness
 from .dem.io import load_state
+from .provenance import file_sha256
 
 log = logging.getLogger("soilimpact.calibration")
 
@@ -381,7 +382,6 @@ def compression_job(column_path, sigma3_Pa, cal, dem, out_json, speed_m_s=None):
     """Rule ``compression_test``: one test, written atomically as JSON with provenance."""
     from . import code_version
     from .config import si
-    from .provenance import file_sha256
 
     dem_si = si({"dem": dem})["dem"]
     result = compression_test(column_path, float(sigma3_Pa), cal, dem_si,

@@ -50,6 +50,7 @@ from .dem import BlowUpError, ContactParams, Simulation
 from .dem import energy as en
 from .dem.clump import mass_properties_voxel
 from .dem.io import StateFileError, load_state, save_state, write_xdmf
+from .provenance import file_sha256
 
 log = logging.getLogger("soilimpact.impact")
 
@@ -826,11 +827,6 @@ class ImpactCheckpointer:
             os.remove(self.path)
 
 
-def _file_sha256(path):
-    from .provenance import file_sha256
-    return file_sha256(path)
-
-
 # --------------------------------------------------------------------------- files
 def _unit(name):
     for suffix, unit in (("_m_s", "m/s"), ("_kg_m2", "kg m^2"), ("_kg", "kg"), ("_N", "N"),
@@ -992,7 +988,7 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
                                  "sample_steps": int(sample_steps),
                                  "clearance_m": float(clearance_m),
                                  "axis_xy": [float(a) for a in axis_xy],
-                                 "column_sha256": _file_sha256(column_path)})
+                                 "column_sha256": file_sha256(column_path)})
         loaded = ck.load()
         if loaded is not None:
             sim, prog, extra = loaded

@@ -8,7 +8,6 @@ against the pins of environment.txt, and the validated configuration the workflo
 from __future__ import annotations
 
 import hashlib
-
 import platform
 import re
 import sys

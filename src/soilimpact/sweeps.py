@@ -22,13 +22,21 @@ import pandas as pd
 from .atomic import atomic_write
 from .figures import new_figure
 from .plots import save_figure
-from .results import by_velocity, note, value
+from .results import by_velocity, load_metrics, note, value
 from .tables import markdown_table
 
 #: a sweep point "comes close" to Table 1 when its RMS misfit is below this (eps1 and d0/d
 #: are both of order 0.3-0.7 in Table 1, so 0.05 is ~10 %)
 CLOSE_MISFIT = 0.05
 MEASURES = ("eps1", "d0_over_d", "eps1_at_end", "d0_over_d_at_end")
+
+
+def metrics_by_variant(names: Sequence[str], files: Sequence, n_velocities: int) -> dict:
+    """name -> its metrics dicts, from the rule's flat input list (``n_velocities`` files
+    per variant, in the order of ``names``)."""
+    files = list(files)
+    return {n: load_metrics(files[i * n_velocities:(i + 1) * n_velocities])
+            for i, n in enumerate(names)}
 
 
 def _by_v(metrics_list) -> dict[float, dict]:

@@ -29,8 +29,9 @@ rule compression_test:
         out("logs/calibration/s{s3}Pa_{rate}.log"),
     threads: 1
     resources:
-        # measured: ~0.2 GB; ~1.1M cycles of the 5225-ball column at 0.05 m/s to 10 %
-        # strain (~15 min on one shared core), ~1 min for the reduced column
+        # measured: ~0.2 GB; confined, ~1M cycles of the 5225-ball column at 0.05 m/s to
+        # 5 % strain, 13-14 min on one core (README "Performance"; unconfined 1.5-3.4
+        # min); ~1 min for the reduced column
         mem_mb=lambda wc: 800 + config["column"]["n_balls"] // 10,
         runtime=lambda wc: 10 + config["column"]["n_balls"] // 200,
     script:

@@ -2,14 +2,11 @@
 # Include from the top-level Snakefile with:  include: "workflow/rules/impact.smk"
 # Needs OUTDIR / out() / VELS from common.smk.
 
-# Only the config sections the impact depends on: a change there (a DEM or contact
-# parameter, the impactor) reruns every velocity (Snakemake's params trigger); the packing
-# sections act through the input file; adding a velocity adds one job, nothing else.
-IMPACT_PARAMS = {
-    "material": config["material"],
-    "impact": config["impact"],
-    "dem": config["dem"],
-}
+# Only the config sections the impact depends on (variants.IMPACT_KEYS): a change there (a
+# DEM or contact parameter, the impactor) reruns every velocity (Snakemake's params
+# trigger); the packing sections act through the input file; adding a velocity adds one
+# job, nothing else. (impact_config: imported in packing.smk, included before.)
+IMPACT_PARAMS = impact_config(config)
 
 # Targets for later stages (figures, tables): all velocities of the config.
 IMPACT_METRICS = expand(out("impact/v{v}/metrics.json"), v=VELS)

@@ -2,8 +2,11 @@
 
 PACKING_TARGETS = [out("packing/column.h5"), out("packing/qa.json")]
 
-# Only what the sample depends on: changing e.g. an impact key does not redo the packing.
-PACKING_CONFIG = {k: config[k] for k in ("seed", "column", "material", "dem", "settling")}
+from soilimpact.variants import impact_config, packing_config
+
+# Only what the sample depends on (variants.PACKING_KEYS): changing e.g. an impact key
+# does not redo the packing.
+PACKING_CONFIG = packing_config(config)
 
 
 rule packing:
@@ -27,8 +30,7 @@ rule packing:
     resources:
         # measured: ~0.3 GB and 5.3 min for the full 5225-ball column on 2 idle cores
         # (README "Performance"; ~10 min on one shared core); ci (464 balls): 0.19 GB
-        # peak RSS. A retried job gets `attempt`
-        # times as much and resumes its checkpoint.
+        # peak RSS. A retried job gets `attempt` times as much and resumes its checkpoint.
         mem_mb=lambda wc, attempt: (500 + config["column"]["n_balls"] // 10) * attempt,
         runtime=lambda wc, attempt: (10 + config["column"]["n_balls"] // 200) * attempt,
     script:

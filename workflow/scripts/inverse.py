@@ -2,14 +2,12 @@
 import pandas as pd
 
 from soilimpact import code_version
-from soilimpact.results import load_metrics
 from soilimpact.rulelog import rule_log
-from soilimpact.sweeps import inverse_frame, plot_inverse, write_inverse
+from soilimpact.sweeps import inverse_frame, metrics_by_variant, plot_inverse, write_inverse
 
 with rule_log(snakemake.log[0]) as log:
-    names, n_v = list(snakemake.params.variants), len(snakemake.params.velocities)
-    files = list(snakemake.input.variants)
-    per = {n: load_metrics(files[i * n_v:(i + 1) * n_v]) for i, n in enumerate(names)}
+    per = metrics_by_variant(list(snakemake.params.variants), snakemake.input.variants,
+                             len(snakemake.params.velocities))
     table1 = pd.read_csv(snakemake.input.theory)
     frame = inverse_frame(snakemake.params.variants, per, table1)
     verdict = write_inverse(snakemake.output.csv, snakemake.output.md, frame, code_version())

@@ -75,8 +75,7 @@ def build_pairs(pos, radius, body, fixed, skin):
         order = np.argsort(keys, kind="mergesort")
         skeys = keys[order]
     # tail[k]: the clump every ball of k..n-1 belongs to, or -2 (free balls, mixed clumps)
-    tail = np.empty(n + 1, np.int64)
-    tail[n] = -1
+    tail = np.empty(n, np.int64)
     tail[n - 1] = body[n - 1] if body[n - 1] >= 0 else -2
     for k in range(n - 2, -1, -1):
         tail[k] = body[k] if body[k] >= 0 and tail[k + 1] == body[k] else -2
