@@ -501,9 +501,14 @@ def law_batch(n, buf, dp_mode, dt):
 
 
 @njit(cache=True, error_model="numpy")
-def pair_law_batch(n, buf, fric, dp_mode, dt, lp):
-    """``law_batch`` for ball-ball contacts: their kn, ks, cn, cs first, from the radii and
-    masses (``pair_constants``), stored for the fallback lanes."""
+def pair_constants_batch(n, buf, fric, lp):
+    """kn, ks, cn, cs and the friction of the n ball-ball contacts of a batch, from their
+    radii and masses in the buffer: ``pair_constants`` as selects (a loop that vectorizes).
+    lp = (emod, ks_over_kn, kn_const, ks_const, beta_n, beta_s, gamma_n).
+
+    With constant stiffnesses and no critical-damping dashpots (beta_n = beta_s = 0, the
+    benchmark workloads' law) the terms 2 * 0 * sqrt(m_c k) are exactly zero and are not
+    formed: the same bits, two square roots and a division fewer per contact."""
     emod = lp[0]
     ks_over_kn = lp[1]
     kn_const = lp[2]
@@ -512,8 +517,18 @@ def pair_law_batch(n, buf, fric, dp_mode, dt, lp):
     beta_s = lp[5]
     gamma_n = lp[6]
     const = kn_const > 0.0
+    if const and beta_n == 0.0 and beta_s == 0.0:
+        for k in range(n):
+            mi = buf[R_MI * KS + k]
+            mj = buf[R_MJ * KS + k]
+            mc = mi * mj / (mi + mj)
+            buf[F_KN * KS + k] = kn_const
+            buf[F_KS * KS + k] = ks_const
+            buf[F_CN * KS + k] = mc * gamma_n
+            buf[F_CS * KS + k] = 0.0
+            buf[F_FR * KS + k] = fric
+        return
     for k in range(n):
-        # contact.ball_ball_stiffness and dashpot_coefficients, as selects
         ri = buf[R_RI * KS + k]
         rj = buf[R_RJ * KS + k]
         rbar = min(ri, rj)
@@ -523,41 +538,19 @@ def pair_law_batch(n, buf, fric, dp_mode, dt, lp):
         mi = buf[R_MI * KS + k]
         mj = buf[R_MJ * KS + k]
         mc = mi * mj / (mi + mj)
-        cn = 2.0 * beta_n * math.sqrt(mc * kn) + mc * gamma_n
-        cs = 2.0 * beta_s * math.sqrt(mc * ks)
         buf[F_KN * KS + k] = kn
         buf[F_KS * KS + k] = ks
-        buf[F_CN * KS + k] = cn
-        buf[F_CS * KS + k] = cs
-        nx = buf[F_NX * KS + k]
-        ny = buf[F_NY * KS + k]
-        nz = buf[F_NZ * KS + k]
-        overlap = buf[F_OV * KS + k]
-        vrx = buf[F_VX * KS + k]
-        vry = buf[F_VY * KS + k]
-        vrz = buf[F_VZ * KS + k]
-        fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip = linear_unbonded(
-            nx, ny, nz, overlap, vrx, vry, vrz, buf[F_SX * KS + k], buf[F_SY * KS + k],
-            buf[F_SZ * KS + k], kn, ks, cn, cs, fric, dp_mode, dt)
-        fx = (fn + fdn) * nx + fsx + fdx
-        fy = (fn + fdn) * ny + fsy + fdy
-        fz = (fn + fdn) * nz + fsz + fdz
-        buf[O_FX * KS + k] = fx
-        buf[O_FY * KS + k] = fy
-        buf[O_FZ * KS + k] = fz
-        buf[O_CX * KS + k] = ny * fz - nz * fy           # n x F
-        buf[O_CY * KS + k] = nz * fx - nx * fz
-        buf[O_CZ * KS + k] = nx * fy - ny * fx
-        buf[O_SX * KS + k] = fsx
-        buf[O_SY * KS + k] = fsy
-        buf[O_SZ * KS + k] = fsz
-        buf[O_FN * KS + k] = fn
-        vn = vrx * nx + vry * ny + vrz * nz
-        buf[O_DASH * KS + k] = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
-        buf[O_SLIP * KS + k] = d_slip
-        buf[O_BOND * KS + k] = 0.0
-        buf[O_FLAG * KS + k] = 0.0 if kn * overlap > 0.0 else FLAG_FALLBACK
+        buf[F_CN * KS + k] = 2.0 * beta_n * math.sqrt(mc * kn) + mc * gamma_n
+        buf[F_CS * KS + k] = 2.0 * beta_s * math.sqrt(mc * ks)
         buf[F_FR * KS + k] = fric
+
+
+@njit(cache=True, error_model="numpy")
+def pair_law_batch(n, buf, fric, dp_mode, dt, lp):
+    """``law_batch`` for ball-ball contacts: their constants first (``pair_constants_batch``,
+    kept in the buffer for the fallback lanes)."""
+    pair_constants_batch(n, buf, fric, lp)
+    law_batch(n, buf, dp_mode, dt)
 
 
 @njit(cache=True, error_model="numpy")
