@@ -97,6 +97,8 @@ NEED_REBUILD = 1        # some ball moved more than skin/2: full neighbour rebui
 NEED_WALLS = 2          # some wall moved more than skin/2: wall candidates only
 
 
+PF_CROSS = 16           # cross pairs ahead whose rows cross_step prefetches (W2, two
+                        # threads: its serial time -35 %, 16 a little better than 8)
 PF_AHEAD = 320          # balls ahead of the sweep whose rows are prefetched (a block
                         # of BALL_BLOCK plus the reach of the second balls j)
 
@@ -595,7 +597,20 @@ def cross_step(xlist, xbuf, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp
     """The cross pairs, in ascending index: the law (as forces.pair_forces), their
     contribution to j scattered into acc, the rest kept in xbuf for i's thread. Returns the
     first pair with an overlap error, or -1."""
-    for k in range(xlist.shape[0]):
+    nxp = xlist.shape[0]
+    for k in range(nxp):
+        if k + PF_CROSS < nxp:
+            # the rows of a pair ahead: these pairs straddle the ranges and, in a packing
+            # whose order has jumps (W2's tiles), their balls are seldom in cache
+            q = xlist[k + PF_CROSS]
+            qi = pair_i[q]
+            qj = pair_j[q]
+            prefetch(bs, qi, 0)
+            prefetch(bs, qi, 8)
+            prefetch(bs, qj, 0)
+            prefetch(bs, qj, 8)
+            prefetch(acc, qj, 0)
+            prefetch(pair_shear, q, 0)
         p = xlist[k]
         i = pair_i[p]
         j = pair_j[p]
