@@ -7,9 +7,9 @@
 ``--reps`` times, each repetition running every workload (see shared/bench/README.md
 beside the repository) in turn, so that all codes and both workloads see the same machine
 noise: our engine (``python -m soilimpact.bench``, one thread, then each further thread
-count), for W1 two one-thread runs of ours at the same time (the most two threads could
-gain on the machine at that moment; ``--no-pair`` skips them), and LAMMPS (``lmp`` with
-``lammps_w.in``, one process). It prints the medians in particle-steps per second and the ratios:
+count), two one-thread runs of ours at the same time (the most two threads could gain
+on the machine at that moment; ``--no-pair`` skips them, ``--pair W1`` limits them to
+W1), and LAMMPS (``lmp`` with ``lammps_w.in``, one process). It prints the medians in particle-steps per second and the ratios:
 ours/LAMMPS per workload, ours T threads / ours 1 thread, and the change of the time per
 particle-step from W1 to W2 (ours and LAMMPS's). Without ``lmp`` on the PATH the LAMMPS
 runs are skipped with a message, and our numbers are still reported.
@@ -106,6 +106,8 @@ def main(argv=None):
     ap.add_argument("--no-lammps", action="store_true")
     ap.add_argument("--no-pair", action="store_true",
                     help="skip the two concurrent one-thread runs (the machine's 2-core ceiling)")
+    ap.add_argument("--pair", choices=sorted(WORKLOADS), action="append",
+                    help="the workloads that get the concurrent pair (default: all)")
     ap.add_argument("--json", help="write all runs and medians here")
     a = ap.parse_args(argv)
     threads = [int(t) for t in a.threads.split(",")]
@@ -127,7 +129,7 @@ def main(argv=None):
                 runs[name]["lammps"] = []
                 data[name] = lammps_data(os.path.join(BENCH, WORKLOADS[name]["packing"]),
                                          WORKLOADS[name]["box_m"], work)
-            if not a.no_pair and name == "W1":
+            if not a.no_pair and (a.pair is None or name in a.pair):
                 runs[name]["pair"] = []
         # repetitions outermost, so that every ratio, W1 -> W2 included, compares runs
         # that saw the same stretch of machine noise

@@ -5,7 +5,8 @@
 - Trajectories are bit-identical (np.array_equal) for 1, 2 and 3 threads, and equal to
   the plain reference loop (``engine.advance``) the fast kernels replace: on the workload
   law, and on a system with every branch of the law (bonds, dashpots, a moving disc and a
-  cylinder wall, a clump, a fixed ball, local damping, the deformability stiffness).
+  cylinder wall, a clump, a fixed ball, local damping, the deformability stiffness); and
+  with the balls in shuffled order, where about half the pairs cross the threads' ranges.
 - The vectorized form of the law (``kernels.law_batch``) gives the bits of
   ``contact.linear_cbond``.
 """
@@ -94,6 +95,31 @@ def test_workload_trajectory_is_bit_identical_for_1_2_3_threads_and_the_referenc
     for other in runs[2:]:
         assert np.array_equal(runs[1].energy, other.energy)
     np.testing.assert_allclose(runs[1].energy, runs[0].energy, rtol=1e-9, atol=1e-18)
+
+
+def test_many_cross_pairs_keep_the_bits(tmp_path):
+    """Balls in shuffled order: about half the pairs straddle the threads' ranges (their
+    law is computed before the ranges, ``kernels.cross_step``); the bits stay those of one
+    thread and of the reference loop."""
+    path, n = _packing(tmp_path, 1200)
+    pos, rad = bench.load_packing(path, n)
+    perm = np.random.default_rng(11).permutation(n)
+    shuffled = tmp_path / "shuffled.txt"
+    np.savetxt(shuffled, np.column_stack([pos[perm], rad[perm]]), header="x y z r")
+    runs = []
+    for threads, reference in ((1, True), (1, False), (2, False), (3, False)):
+        sim = _workload_sim(str(shuffled), n, threads)
+        sim.cycle(60, reference=reference)
+        sim.cycle(40, reference=reference)
+        runs.append(sim)
+        if threads == 2:
+            k = sim._k
+            bounds = kn.thread_bounds(k["iptr"], k["bw_ptr"], n, 2)
+            assert kn.cross_pairs(k["pi"], k["pj"], bounds).shape[0] > 0.3 * k["pi"].shape[0]
+    for other in runs[1:]:
+        _assert_same(runs[0], other)
+    for other in runs[2:]:
+        assert np.array_equal(runs[1].energy, other.energy)
 
 
 def _rich_system(threads):
