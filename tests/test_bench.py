@@ -101,7 +101,7 @@ def test_many_cross_pairs_keep_the_bits(tmp_path):
     """Balls in shuffled order: about half the pairs straddle the threads' ranges (their
     law is computed before the ranges, ``kernels.cross_step``); the bits stay those of one
     thread and of the reference loop."""
-    path, n = _packing(tmp_path, 1200)
+    path, n = _packing(tmp_path)
     pos, rad = bench.load_packing(path, n)
     perm = np.random.default_rng(11).permutation(n)
     shuffled = tmp_path / "shuffled.txt"

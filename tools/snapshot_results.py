@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Copy a finished study's figures and tables into docs/results/ with what produced them.
 
-Usage: python tools/snapshot_results.py [OUTDIR=results] [DEST=docs/results] [CONFIG=config/config.yaml]
+Usage: python tools/snapshot_results.py [OUTDIR=results] [DEST=docs/results] [CONFIG=config/config.yaml] [CORES=2]
 
 Writes DEST/README.md listing the code version recorded by every job, the configuration
 (DEST/config.yaml, the study's provenance) and each stage's wall time, so a reader sees the
@@ -17,6 +17,7 @@ import yaml
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results")
 dest = Path(sys.argv[2] if len(sys.argv) > 2 else "docs/results")
 config_name = sys.argv[3] if len(sys.argv) > 3 else "config/config.yaml"
+cores = int(sys.argv[4]) if len(sys.argv) > 4 else 2     # the run's `snakemake --cores`
 dest.mkdir(parents=True, exist_ok=True)
 copied = []
 for rel in ("figures/fig2_theory.png", "figures/fig4_shapes.png", "figures/fig5_axial.png",
@@ -40,12 +41,12 @@ for m in sorted(out.glob("impact/v*/metrics.json"), key=lambda p: float(p.parent
 cfg_text = (out / "provenance.txt").read_text() if (out / "provenance.txt").is_file() else ""
 title = "full-scale" if config_name == "config/config.yaml" else f"`{config_name}`"
 lines = [f"# Results of a {title} run", "",
-         f"Produced by `snakemake --cores 2` with `{config_name}` (outdir `{out}`); "
+         f"Produced by `snakemake --cores {cores}` with `{config_name}` (outdir `{out}`); "
          f"copied here by `tools/snapshot_results.py`.", "",
          f"- code versions recorded by the jobs: {', '.join(sorted(v for v in versions if v))}",
          f"- packing: {qa['n_balls']} balls, height {qa['height_mm']:.2f} mm, mass "
          f"{qa['mass_kg']:.4f} kg, porosity {qa['porosity']:.3f}, aratio {qa['aratio']:.2e}, "
-         f"{qa['steps']} steps, wall {qa['wall_s']:.0f} s (2 shared cores)", "",
+         f"{qa['steps']} steps, wall {qa['wall_s']:.0f} s", "",
          "| v0 (m/s) | impact wall s | steps | stop |", "|---|---|---|---|", *rows, "",
          "Files: " + ", ".join(copied), "",
          "The full configuration and package versions are in `provenance.txt`."]
