@@ -9,8 +9,8 @@ beside the repository) in turn, so that all codes and both workloads see the sam
 noise: our engine (``python -m soilimpact.bench``, one thread, then each further thread
 count), two one-thread runs of ours at the same time (the most two threads could gain
 on the machine at that moment; ``--no-pair`` skips them, ``--pair W1`` limits them to
-W1), and LAMMPS (``lmp`` with ``lammps_w.in``, one process). It prints the medians in particle-steps per second and the ratios:
-ours/LAMMPS per workload, ours T threads / ours 1 thread, and the change of the time per
+W1), and LAMMPS (``lmp`` with ``lammps_w.in``, one process). It prints the medians in
+particle-steps per second and the ratios: ours/LAMMPS per workload, ours T threads / ours 1 thread, and the change of the time per
 particle-step from W1 to W2 (ours and LAMMPS's). Without ``lmp`` on the PATH the LAMMPS
 runs are skipped with a message, and our numbers are still reported.
 """

@@ -57,8 +57,8 @@ def which(name):
 
 def slurm_study(outdir):
     """The tiny study, with impacts long enough to be cancelled while they run: the free
-    flight from 450 mm above the column is integrated (not skipped), ~4-8 s of wall time
-    per impact, with a checkpoint every ~0.15 s. (From 150 mm an impact took ~2 s once the
+    flight from 450 mm above the column is integrated (not skipped), ~5-9 s of wall time
+    per impact, with a checkpoint every ~0.1 s. (From 150 mm an impact took ~2 s once the
     neighbour build got faster, and the cancel could arrive after the job had finished.)"""
     cfg = tiny_study(outdir)
     cfg["impact"].update(drop_gap_mm=450.0, free_flight_skip=False)

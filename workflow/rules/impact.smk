@@ -5,7 +5,9 @@
 # Only the config sections the impact depends on (variants.IMPACT_KEYS): a change there (a
 # DEM or contact parameter, the impactor) reruns every velocity (Snakemake's params
 # trigger); the packing sections act through the input file; adding a velocity adds one
-# job, nothing else. (impact_config: imported in packing.smk, included before.)
+# job, nothing else.
+from soilimpact.variants import impact_config
+
 IMPACT_PARAMS = impact_config(config)
 
 # Targets for later stages (figures, tables): all velocities of the config.

@@ -2,7 +2,7 @@
 
 PACKING_TARGETS = [out("packing/column.h5"), out("packing/qa.json")]
 
-from soilimpact.variants import impact_config, packing_config
+from soilimpact.variants import packing_config
 
 # Only what the sample depends on (variants.PACKING_KEYS): changing e.g. an impact key
 # does not redo the packing.
