@@ -16,6 +16,7 @@ import os
 import subprocess
 import sys
 
+import numba
 import numpy as np
 import pytest
 from numba import njit
@@ -99,8 +100,8 @@ def test_workload_trajectory_is_bit_identical_for_1_2_3_threads_and_the_referenc
 
 def test_many_cross_pairs_keep_the_bits(tmp_path):
     """Balls in shuffled order: about half the pairs straddle the threads' ranges (their
-    law is computed before the ranges, ``kernels.cross_step``); the bits stay those of one
-    thread and of the reference loop."""
+    law is computed by the thread of their second ball, ``kernels.cross_group``, before
+    its range); the bits stay those of one thread and of the reference loop."""
     path, n = _packing(tmp_path)
     pos, rad = bench.load_packing(path, n)
     perm = np.random.default_rng(11).permutation(n)
@@ -120,6 +121,41 @@ def test_many_cross_pairs_keep_the_bits(tmp_path):
         _assert_same(runs[0], other)
     for other in runs[2:]:
         assert np.array_equal(runs[1].energy, other.energy)
+
+
+def test_windows_finish_with_every_range_on_one_numba_thread(tmp_path, monkeypatch):
+    """Two ranges, one numba thread: both prange iterations of a window run one after the
+    other on the same thread. The first then takes every range and cross group itself
+    (nothing waits for a thread that never comes), and the bits are those of one thread."""
+    path, n = _packing(tmp_path)
+    ref = _workload_sim(path, n, 1)
+    ref.cycle(150)
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 1)
+    sim = _workload_sim(path, n, 2)
+    sim.rebalance_every = 8
+    sim.cycle(100)
+    sim.cycle(50)
+    assert numba.get_num_threads() == 1
+    assert sim.n_serial_cycles < 150                    # windows ran "in parallel"
+    _assert_same(ref, sim)
+    assert np.array_equal(ref.energy, sim.energy)
+
+
+def test_atomic_intrinsics_of_the_threads_hand_over():
+    """The four shared-memory operations of kernels.window_parallel: a compare-and-swap
+    stores only over the expected value, an add returns the value before it."""
+    @njit
+    def use(a):
+        first = kn.atomic_cas(a, 0, 0, 5)
+        second = kn.atomic_cas(a, 0, 0, 7)               # a[0] is 5, not 0: no store
+        old = kn.atomic_add(a, 8, 3)
+        kn.atomic_store(a, 16, 9)
+        kn.cpu_relax()
+        return first, second, old, kn.atomic_load(a, 16), kn.claim(a, 24, 2), kn.claim(a, 24, 2)
+
+    a = np.zeros(kn.ctl_size(2), np.int64)
+    assert use(a) == (True, False, 0, 9, True, False)
+    assert a[0] == 5 and a[8] == 3 and a[16] == 9 and a[24] == 2
 
 
 def _rich_system(threads):

@@ -71,3 +71,43 @@ def test_ball_pushed_through_a_wall_names_the_wall(params, rho):
     sim = Simulation(m, params())
     with pytest.raises(BlowUpError, match=r"step 0.*ball ids \[2\] and wall 0"):
         sim.cycle(1)
+
+
+def model_with_a_pair_across_the_threads(rho, gap_m, speed_m_s):
+    """300 balls on a lattice 4 mm apart (three blocks of kernels.BALL_BLOCK, so two
+    threads get two ranges); ball 299 next to ball 0, which moves towards it: the pair
+    (0, 299) straddles every cut of the ranges (a cross pair, computed by the thread of
+    ball 299)."""
+    n = 300
+    g = np.arange(n)
+    pos = np.stack([g % 10, (g // 10) % 10, g // 100], axis=1) * 4e-3
+    m = Model()
+    m.add_balls(pos.astype(float), np.full(n, 1e-3), density_kg_m3=rho)
+    m.pos_m[299] = m.pos_m[0] + [2e-3 + gap_m, 0.0, 0.0]
+    m.vel_m_s[0] = [speed_m_s, 0.0, 0.0]
+    m.invalidate_contacts()
+    return m
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_overlap_of_a_pair_across_the_threads_names_the_same_step_and_balls(params, rho,
+                                                                           threads):
+    """The blow-up of a pair whose balls two threads own is found in the threads' window
+    (kernels.ensure_group), not by a serial pass: at step 0 for an initial overlap, and at
+    the same step as on one thread for a growing one, naming ids 0 and 299."""
+    m = model_with_a_pair_across_the_threads(rho, -1.2e-3, 0.0)   # overlap 0.6 r
+    sim = Simulation(m, params(), threads=threads)
+    with pytest.raises(BlowUpError, match=r"step 0\b.*ball ids \[0, 299\]"):
+        sim.cycle(10)
+    assert m.step == 0
+
+    steps = []
+    for t in (1, threads):
+        m = model_with_a_pair_across_the_threads(rho, 1e-5, 1.0)
+        sim = Simulation(m, params(emod_Pa=1e3), dt_s=1e-6, skin_m=2e-4, threads=t)
+        sim.rebalance_every = 0                         # every cycle on the threads
+        with pytest.raises(BlowUpError, match=r"ball ids \[0, 299\]") as info:
+            sim.cycle(2000)
+        steps.append(int(re.search(r"step (\d+)", str(info.value)).group(1)))
+        assert steps[-1] == m.step
+    assert 505 <= steps[0] <= 520 and steps[1] == steps[0]

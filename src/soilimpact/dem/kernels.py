@@ -41,21 +41,25 @@ then over blocks in order. None of this depends on the thread count:
 - ``advance_serial``: one thread sweeps all balls (``range_step`` over [0, N)).
 - ``advance_parallel``: the balls are cut into T ranges of whole blocks; thread t owns the
   pairs whose first ball i is in its range, and its balls. A pair whose second ball j lies
-  in a later range ("cross" pair) is computed first, serially, in ascending index, its
-  contribution to j scattered then (it precedes every other term of j's sum, as its pair
-  index is below all of j's own pairs) and kept for i. Then each thread, without
-  touching any ball outside its range, runs ``range_step`` over its range: the very same
-  code and summation order as the serial sweep. One parallel region per cycle
-  (``ranges_parallel``). Since no bit depends on where the cuts are, nor on whether a
-  cycle runs in parallel at all, the schedule adapts to the machine: the cuts move every
-  ``Simulation.rebalance_every`` cycles from the measured time of each range
-  (``rebalance``), and a cycle runs serially when the threads measure slower than one
+  in a later range ("cross" pair) is computed, in ascending index, by the thread of j's
+  range before that range starts (``cross_group``): its contribution to j is scattered
+  then (it precedes every other term of j's sum, as its pair index is below all of j's
+  own pairs) and kept for i, whose thread waits for it (if it is not done yet) before the
+  first block that needs it. Each range then runs ``range_step``, touching no ball outside
+  it: the very same code and summation order as the serial sweep. One parallel region per
+  window of cycles (``window_parallel``; the threads meet once per cycle through atomic
+  counters, and a range not yet taken when a thread is done with its own is done by that
+  thread). Since no bit depends on where the cuts are, on which thread does what, nor on
+  whether a cycle runs in parallel at all, the schedule adapts to the machine: the cuts
+  move every ``Simulation.rebalance_every`` cycles from the measured time of each range
+  (``rebalance``), and a window runs serially when the threads measure slower than one
   thread (a vCPU taken by another process; see PROBE_SERIAL).
 
 So any thread count gives the same bits (tests/test_bench.py), and the same trajectory as
 the reference loop; only the energy sums are associated differently (per block).
 """
 import math
+import platform
 
 import numpy as np
 from llvmlite import ir
@@ -97,7 +101,9 @@ NEED_REBUILD = 1        # some ball moved more than skin/2: full neighbour rebui
 NEED_WALLS = 2          # some wall moved more than skin/2: wall candidates only
 
 
-PF_CROSS = 16           # cross pairs ahead whose rows cross_step prefetches (W2, two
+_X86 = platform.machine().lower() in ("x86_64", "amd64", "i686", "x86")   # (cpu_relax)
+
+PF_CROSS = 16           # cross pairs ahead whose rows cross_group prefetches (W2, two
                         # threads: its serial time -35 %, 16 a little better than 8)
 PF_AHEAD = 320          # balls ahead of the sweep whose rows are prefetched (a block
                         # of BALL_BLOCK plus the reach of the second balls j)
@@ -142,6 +148,94 @@ def cycle_counter(typingctx):
         return builder.call(fn, [])
 
     return types.int64(), codegen
+
+
+# The threads of a window (``window_parallel``) hand work to each other through a small
+# int64 array of counters and flags, one cache line each; these four intrinsics are the
+# only shared-memory operations, with the orderings LLVM and the CPU must respect.
+def _slot_ptr(context, builder, signature, args):
+    ary = context.make_array(signature.args[0])(context, builder, args[0])
+    return builder.gep(ary.data, [_i64(builder, args[1])])
+
+
+def _i64(builder, v):
+    return builder.sext(v, ir.IntType(64)) if v.type.width < 64 else v
+
+
+def _int64_slot(arr, idx):
+    return (isinstance(arr, types.Array) and arr.ndim == 1 and arr.dtype == types.int64
+            and isinstance(idx, types.Integer))
+
+
+@intrinsic
+def atomic_add(typingctx, arr, idx, val):
+    """arr[idx] += val atomically (sequentially consistent); returns the old value."""
+    if not (_int64_slot(arr, idx) and isinstance(val, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ptr = _slot_ptr(context, builder, signature, args)
+        return builder.atomic_rmw("add", ptr, _i64(builder, args[2]), "seq_cst")
+
+    return types.int64(arr, idx, val), codegen
+
+
+@intrinsic
+def atomic_cas(typingctx, arr, idx, expected, val):
+    """arr[idx] = val if arr[idx] == expected, atomically (sequentially consistent);
+    returns whether it was stored."""
+    if not (_int64_slot(arr, idx) and isinstance(expected, types.Integer)
+            and isinstance(val, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ptr = _slot_ptr(context, builder, signature, args)
+        res = builder.cmpxchg(ptr, _i64(builder, args[2]), _i64(builder, args[3]), "seq_cst",
+                              "seq_cst")
+        return builder.extract_value(res, 1)
+
+    return types.boolean(arr, idx, expected, val), codegen
+
+
+@intrinsic
+def atomic_load(typingctx, arr, idx):
+    """arr[idx], an acquire load: what the thread that stored it wrote before is seen."""
+    if not _int64_slot(arr, idx):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.load_atomic(_slot_ptr(context, builder, signature, args), "acquire", 8)
+
+    return types.int64(arr, idx), codegen
+
+
+@intrinsic
+def atomic_store(typingctx, arr, idx, val):
+    """arr[idx] = val, a release store (pairs with atomic_load)."""
+    if not (_int64_slot(arr, idx) and isinstance(val, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ptr = _slot_ptr(context, builder, signature, args)
+        builder.store_atomic(_i64(builder, args[2]), ptr, "release", 8)
+        return context.get_dummy_value()
+
+    return types.void(arr, idx, val), codegen
+
+
+@intrinsic
+def cpu_relax(typingctx):
+    """The spin-wait hint (x86 ``pause``: the waiting core yields its pipeline, and leaves
+    the loop without a memory-order mis-speculation); nothing on other CPUs."""
+    def codegen(context, builder, signature, args):
+        if _X86:
+            fn = cgutils.get_or_insert_function(builder.module,
+                                                ir.FunctionType(ir.VoidType(), []),
+                                                "llvm.x86.sse2.pause")
+            builder.call(fn, [])
+        return context.get_dummy_value()
+
+    return types.void(), codegen
 
 
 # ---------------------------------------------------------------- set-up (per rebuild)
@@ -402,6 +496,32 @@ def cross_pairs(pair_i, pair_j, bounds):
     return out
 
 
+@njit(cache=True)
+def cross_groups(xlist, pair_j, bounds):
+    """The cross pairs grouped by the range of their second ball j: positions into xlist,
+    ascending within each group (xg), and each group's start (xgptr, per range; range 0's
+    group is empty)."""
+    nt = bounds.shape[0] - 1
+    nxp = xlist.shape[0]
+    grp = np.empty(nxp, np.int64)
+    xgptr = np.zeros(nt + 1, np.int64)
+    for k in range(nxp):
+        j = pair_j[xlist[k]]
+        t = 0
+        while j >= bounds[t + 1]:
+            t += 1
+        grp[k] = t
+        xgptr[t + 1] += 1
+    for t in range(nt):
+        xgptr[t + 1] += xgptr[t]
+    fill = xgptr[:nt].copy()
+    xg = np.empty(nxp, np.int64)
+    for k in range(nxp):
+        xg[fill[grp[k]]] = k
+        fill[grp[k]] += 1
+    return xg, xgptr
+
+
 # ---------------------------------------------------------------- the law, in batches
 # A batch buffer holds KB contacts: field f of contact k at buf[f * KS + k] (one array, so
 # that LLVM sees no possible aliasing and vectorizes the loops over a batch).
@@ -592,17 +712,18 @@ def law_fallback(k, buf, bonded, tenf, shearf, shear_limited, dp_mode, dt):
 
 # ---------------------------------------------------------------- the contact loops
 @njit(cache=True)
-def cross_step(xlist, xbuf, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, bs, fric,
-               dp_mode, tenf, shearf, shear_limited, dt, mof, acc, final):
-    """The cross pairs, in ascending index: the law (as forces.pair_forces), their
-    contribution to j scattered into acc, the rest kept in xbuf for i's thread. Returns the
-    first pair with an overlap error, or -1."""
-    nxp = xlist.shape[0]
-    for k in range(nxp):
-        if k + PF_CROSS < nxp:
+def cross_group(xlist, xg, g0, g1, xbuf, pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
+                lp, bs, fric, dp_mode, tenf, shearf, shear_limited, dt, mof, acc, final):
+    """The cross pairs xlist[xg[g0:g1]] (one range's group: their second balls j are in
+    that range), in ascending index: the law (as forces.pair_forces), the contribution to j
+    scattered into acc, the rest kept in xbuf for i's range. Returns the first pair with an
+    overlap error, or -1."""
+    for kk in range(g0, g1):
+        k = xg[kk]
+        if kk + PF_CROSS < g1:
             # the rows of a pair ahead: these pairs straddle the ranges and, in a packing
             # whose order has jumps (W2's tiles), their balls are seldom in cache
-            q = xlist[k + PF_CROSS]
+            q = xlist[xg[kk + PF_CROSS]]
             qi = pair_i[q]
             qj = pair_j[q]
             prefetch(bs, qi, 0)
@@ -690,14 +811,15 @@ def cross_step(xlist, xbuf, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp
 
 
 @njit(cache=True)
-def range_step(lo, hi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+def range_step(lo, hi, xhi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
                nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs,
                pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
                pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
                wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
                shear_limited, gravity, local_damping, dt, mof):
     """One cycle of the balls lo <= b < hi and of the pairs whose first ball is among them
-    (pairs to later ranges taken from xbuf): new contacts among the pairs apart, the pairs
+    (pairs to balls at or beyond xhi, the end of the thread's range, taken from xbuf; lo and
+    hi at block edges): new contacts among the pairs apart, the pairs
     in contact (as forces.pair_forces), the walls (as forces.wall_forces), the law of
     motion (as integrate.integrate_balls). Touches no ball outside [lo, hi).
 
@@ -759,7 +881,7 @@ def range_step(lo, hi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, 
         for q in range(ni):
             p = ilist[np.uint64(s0 + q)]
             j = pair_j[p]
-            if j >= hi:
+            if j >= xhi:
                 while xlist[xq] < p:
                     xq += 1
                 act = xbuf[xq, 12] != 0.0
@@ -807,7 +929,7 @@ def range_step(lo, hi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, 
                     p = L[np.uint64(q0 + k)]
                     i = pair_i[p]
                     j = pair_j[p]
-                    if j >= hi:
+                    if j >= xhi:
                         typ[k] = 2                     # a cross pair: computed before
                         continue
                     dx = bs[j, 0] - bs[i, 0]
@@ -1272,7 +1394,7 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
             nl[2] = 0
         final = s == n - 1
         changes, d2max, ecode, e1, e2 = range_step(
-            0, nb, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+            0, nb, nb, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
             nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
             angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
             bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
@@ -1303,51 +1425,283 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
     return done, need
 
 
-@njit(cache=True, parallel=True)
-def ranges_parallel(nt, bounds, slot, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
-                    lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
-                    bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
-                    pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-                    wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
-                    shear_limited, gravity, local_damping, dt, mof, tres, td2, tcyc):
-    """The parallel region of a cycle: ``range_step`` over each of the nt ball ranges, one
-    per numba thread; results and the time of each range (tcyc[slot]) into tres, td2,
-    tcyc. (A function of its own: ``advance_parallel`` re-cuts the ranges between cycles,
-    and numba's parallel lowering does not allow arrays re-bound around a prange.)"""
-    for t in prange(nt):
-        c0 = cycle_counter()
-        changes, d2max, ecode, e1, e2 = range_step(
-            bounds[t], bounds[t + 1], final, pair_i, pair_j, pair_shear, pair_fn,
-            pair_bonded, lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf,
-            acc, pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed,
-            body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-            wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
-            shear_limited, gravity, local_damping, dt, mof)
-        tres[t, 0] = changes
-        tres[t, 1] = ecode
-        tres[t, 2] = e1
-        tres[t, 3] = e2
-        td2[t] = d2max
-        tcyc[slot, t] = cycle_counter() - c0
+# ---------------------------------------------------------------- the threads
+# A parallel window: one numba parallel region runs the cycles of a window (up to
+# Simulation.rebalance_every of them), not one region per cycle (starting and joining a
+# region cost ~2 % of a two-thread W1 cycle), and the cross pairs' law runs on the threads,
+# not serially before the ranges. The threads hand work to each other through ``ctl``
+# (int64 slots, one cache line each):
+C_OPEN = 0              # the open cycle (its stamp: 1 + its index in the window)
+C_STOP = 8              # 1: the window is over (its last cycle done, a rebuild, an error)
+C_NDONE = 16            # ranges done in the window (cycle k is complete at (k + 1) * nt)
+C_TSTART = 24           # time-stamp counter at the open of the cycle
+C_DONE = 32             # cycles done in the call, after the window (results for the caller)
+C_NEED = 40             # ... NEED_* of the last cycle
+C_ECODE = 48            # ... an error code
+C_NSLOW = 56            # ... parallel cycles slower than two serial ones
+C_ABORT = 64            # 1: a cross pair overlaps too much (the ranges are skipped)
+C_RANGES = 72           # claims of the ranges, of the cross groups, groups done (8 apart)
+# Every task of a cycle (a range: its balls and the pairs of their first index; a cross
+# group: the pairs whose second ball j is in a range, see cross_groups) is claimed by the
+# first thread to come to it (compare-and-swap of the cycle's stamp into its slot): each
+# thread takes its own range first and then any range not yet taken, so a thread that is
+# late (its vCPU given to another process) has its range done by the other, and a thread
+# waits only for a task another thread is running. So no schedule of the numba threads,
+# not even all iterations on one thread, can dead-lock. The last thread to finish a range
+# of a cycle does the serial end of the cycle (finish_cycle) and opens the next one.
+# Which thread does what changes no bit (the module docstring).
+
+
+@njit(cache=True, inline="always")
+def ctl_size(nt):
+    """Length of the ``ctl`` array of nt ranges."""
+    return C_RANGES + 24 * nt + 8
+
+
+@njit(cache=True, inline="always")
+def claim(ctl, slot, stamp):
+    """Whether this thread takes the task in ``slot`` for the cycle ``stamp``."""
+    v = atomic_load(ctl, slot)
+    return v < stamp and atomic_cas(ctl, slot, v, stamp)
 
 
 @njit(cache=True)
-def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed,
-                     body, offset, bpos, bvel, bquat, bangmom, bmass, binertia,
-                     wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric,
-                     wforce, wshear, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos_ref,
-                     wpoint_ref, half_skin2, lp, iptr, inv, nseg, alist, ilist, nl, bw_ptr,
-                     bw_w, wk, wc_ptr, wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, fric, dp_mode,
-                     tenf, shearf, shear_limited, gravity, local_damping, dt, mof, energy, err):
+def ensure_group(g, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i, pair_j,
+                 pair_shear, pair_fn, pair_bonded, lp, bs, fric, dp_mode, tenf, shearf,
+                 shear_limited, dt, mof, acc, final):
+    """Cross group g of this cycle done when this returns: computed here if no thread has
+    claimed it yet, else waited for (its law never waits for anything)."""
+    g0 = xgptr[g]
+    g1 = xgptr[g + 1]
+    if g1 <= g0:
+        return
+    if claim(ctl, C_RANGES + 8 * (nt + g), stamp):
+        bad = cross_group(xlist, xg, g0, g1, xbuf, pair_i, pair_j, pair_shear, pair_fn,
+                          pair_bonded, lp, bs, fric, dp_mode, tenf, shearf, shear_limited,
+                          dt, mof, acc, final)
+        xerr[g] = bad
+        if bad >= 0:
+            atomic_store(ctl, C_ABORT, 1)
+        atomic_store(ctl, C_RANGES + 8 * (2 * nt + g), stamp)
+    else:
+        while atomic_load(ctl, C_RANGES + 8 * (2 * nt + g)) < stamp:
+            cpu_relax()
+
+
+@njit(cache=True)
+def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc,
+              pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist,
+              ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
+              force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w,
+              wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric,
+              wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping,
+              dt, mof):
+    """Range t of a cycle: its cross group first (the law of the pairs into its balls j,
+    which precedes their own terms), then ``range_step`` over its balls up to the first
+    block with a cross pair of its own (xbuf), the later ranges' groups, and the rest."""
+    c0 = cycle_counter()
+    lo = bounds[t]
+    hi = bounds[t + 1]
+    if t > 0:
+        ensure_group(t, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i, pair_j,
+                     pair_shear, pair_fn, pair_bonded, lp, bs, fric, dp_mode, tenf, shearf,
+                     shear_limited, dt, mof, acc, final)
+    changes = 0
+    d2max = 0.0
+    ecode = 0
+    e1 = 0
+    e2 = 0
+    if atomic_load(ctl, C_ABORT) == 0:
+        xb = hi
+        x0 = np.searchsorted(xlist, iptr[lo])
+        if x0 < xlist.shape[0] and pair_i[xlist[x0]] < hi:
+            xb = max(lo, (pair_i[xlist[x0]] // BALL_BLOCK) * BALL_BLOCK)
+        changes, d2max, ecode, e1, e2 = range_step(
+            lo, xb, hi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+            nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
+            angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
+            bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
+            wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
+            local_damping, dt, mof)
+        if ecode != ERR_OVERLAP and xb < hi:
+            for g in range(t + 1, nt):
+                ensure_group(g, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i,
+                             pair_j, pair_shear, pair_fn, pair_bonded, lp, bs, fric,
+                             dp_mode, tenf, shearf, shear_limited, dt, mof, acc, final)
+            if atomic_load(ctl, C_ABORT) == 0:
+                c2, d2, ec2, f1, f2 = range_step(
+                    xb, hi, hi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
+                    lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe,
+                    be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv,
+                    fixed, body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint,
+                    wdir, wradius, wextent, wvel, wmass, wfric, wshear, fric, dp_mode,
+                    tenf, shearf, shear_limited, gravity, local_damping, dt, mof)
+                changes += c2
+                d2max = max(d2max, d2)
+                if ecode == 0:
+                    ecode = ec2
+                    e1 = f1
+                    e2 = f2
+    tres[t, 0] = changes
+    tres[t, 1] = ecode
+    tres[t, 2] = e1
+    tres[t, 3] = e2
+    td2[t] = d2max
+    tcyc[slot, t] = cycle_counter() - c0
+
+
+@njit(cache=True)
+def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds,
+                 xg, xgptr, xerr, tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr,
+                 wc_idx, bpos, bvel, bquat, bangmom, bmass, binertia, offset, wactive,
+                 wpoint_ref, half_skin2, pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
+                 lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
+                 bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
+                 pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
+                 wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
+                 shear_limited, gravity, local_damping, dt, mof):
+    """The serial end of cycle s (as the serial loop: errors, _finish_step), then the next
+    cycle opened or the window stopped."""
+    ecode = 0
+    bad = -1
+    for g in range(nt):
+        if xerr[g] >= 0 and (bad < 0 or xerr[g] < bad):
+            bad = xerr[g]
+    if bad >= 0:
+        ecode = ERR_OVERLAP
+        err[0] = ERR_OVERLAP
+        err[1] = pair_i[bad]
+        err[2] = pair_j[bad]
+    d2max = 0.0
+    for t in range(nt):
+        d2max = max(d2max, td2[t])
+        if ecode == 0 and tres[t, 1] != 0:
+            ecode = tres[t, 1]
+            err[0] = tres[t, 1]
+            err[1] = tres[t, 2]
+            err[2] = tres[t, 3]
+    ctl[C_DONE] = s
+    if ecode == ERR_OVERLAP:
+        ctl[C_ECODE] = ecode
+        atomic_store(ctl, C_STOP, 1)
+        return
+    wsum = final or ecode != 0                     # the walls' forces (see _finish_step)
+    need = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel,
+                        bquat, bangmom, bmass, binertia, pos, vel, angvel, force, torque,
+                        body, offset, pos_ref, wpoint, wvel, wmass, wactive, wpoint_ref,
+                        gravity, local_damping, dt, half_skin2, d2max, bs, wsum)
+    if ecode != 0:
+        ctl[C_ECODE] = ecode
+        atomic_store(ctl, C_STOP, 1)
+        return
+    tstep[slot] = cycle_counter() - ctl[C_TSTART]
+    done = s + 1
+    ctl[C_DONE] = done
+    nslow = ctl[C_NSLOW]
+    if med_ser > 0.0 and tstep[slot] > 2.0 * med_ser:
+        nslow += 1                                 # a parallel cycle slower than 2 serial
+        ctl[C_NSLOW] = nslow
+    if (need != NEED_NONE or done >= s1
+            or (every > 0 and (nslow >= SLOW_ABORT or done - wstart >= every))):
+        ctl[C_NEED] = need
+        atomic_store(ctl, C_STOP, 1)
+    else:
+        ctl[C_TSTART] = cycle_counter()
+        atomic_store(ctl, C_OPEN, stamp + 1)
+
+
+@njit(cache=True)
+def window_worker(me, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr,
+                  tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos, bvel,
+                  bquat, bangmom, bmass, binertia, offset, wactive, wpoint_ref, half_skin2,
+                  pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist,
+                  ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
+                  force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
+                  bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel,
+                  wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited,
+                  gravity, local_damping, dt, mof):
+    """One thread's part of a window: each cycle, its own range, then any not yet taken."""
+    for s in range(s0, s1):
+        stamp = s - s0 + 1
+        while atomic_load(ctl, C_OPEN) < stamp:
+            if atomic_load(ctl, C_STOP) != 0:
+                return
+            cpu_relax()
+        final = s == n - 1
+        slot = (s - wstart) % tcyc.shape[0]
+        for q in range(nt):
+            t = me + q
+            if t >= nt:
+                t -= nt
+            if not claim(ctl, C_RANGES + 8 * t, stamp):
+                continue
+            run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2,
+                      tcyc, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+                      nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs,
+                      pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed,
+                      body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir,
+                      wradius, wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf,
+                      shearf, shear_limited, gravity, local_damping, dt, mof)
+            if atomic_add(ctl, C_NDONE, 1) == stamp * nt - 1:
+                finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser,
+                             ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc, tstep, err,
+                             energy, wforce, wc_ptr, wc_idx, bpos, bvel, bquat, bangmom,
+                             bmass, binertia, offset, wactive, wpoint_ref, half_skin2,
+                             pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+                             nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe,
+                             be, bs, pos, vel, angvel, force, torque, fmag, radius, mass,
+                             inv, fixed, body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout,
+                             wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric,
+                             wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
+                             local_damping, dt, mof)
+
+
+@njit(cache=True, parallel=True)
+def window_parallel(nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr,
+                    tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos,
+                    bvel, bquat, bangmom, bmass, binertia, offset, wactive, wpoint_ref,
+                    half_skin2, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+                    nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs,
+                    pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
+                    pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
+                    wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
+                    shear_limited, gravity, local_damping, dt, mof):
+    """The parallel region of a window: ``window_worker`` on each of the nt numba threads.
+    (A function of its own: ``advance_parallel`` re-cuts the ranges between windows, and
+    numba's parallel lowering does not allow arrays re-bound around a prange.)"""
+    for t in prange(nt):
+        window_worker(t, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr,
+                      xerr, tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx,
+                      bpos, bvel, bquat, bangmom, bmass, binertia, offset, wactive,
+                      wpoint_ref, half_skin2, pair_i, pair_j, pair_shear, pair_fn,
+                      pair_bonded, lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist,
+                      xbuf, acc, pe, be, bs, pos, vel, angvel, force, torque, fmag, radius,
+                      mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout,
+                      wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric, wshear,
+                      fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping,
+                      dt, mof)
+
+
+@njit(cache=True)
+def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, force, torque,
+                     fmag, radius, mass, fixed, body, offset, bpos, bvel, bquat, bangmom,
+                     bmass, binertia, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
+                     wactive, wfric, wforce, wshear, pair_i, pair_j, pair_shear, pair_fn,
+                     pair_bonded, pos_ref, wpoint_ref, half_skin2, lp, iptr, inv, nseg, alist,
+                     ilist, nl, bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball, bs, acc, lbuf, nwbuf,
+                     gbuf, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping,
+                     dt, mof, energy, err):
     """``advance_serial`` on ``nthreads`` numba threads (ball ranges, see the module
     docstring): the same bits for any thread count."""
     nb = pos.shape[0]
-    npair = pair_i.shape[0]
     nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK
     bounds = thread_bounds(iptr, bw_ptr, nb, nthreads)
     nt = bounds.shape[0] - 1
     xlist = cross_pairs(pair_i, pair_j, bounds)
+    xg, xgptr = cross_groups(xlist, pair_j, bounds)
     xbuf = np.zeros((xlist.shape[0], NX))
+    xerr = np.full(nt, -1, np.int64)
+    ctl = np.zeros(ctl_size(nt), np.int64)
     acc[:] = 0.0
     pe = np.zeros((nbb, 3))
     be = np.zeros((nbb, 7))
@@ -1372,46 +1726,45 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     wstart = 0                                     # first cycle of this window
     done = 0
     need = NEED_NONE
-    for s in range(n):
-        c_start = cycle_counter()
+    s = 0
+    while s < n:
         if nl[2]:
             classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist,
                      nseg)
             nl[2] = 0
-        final = s == n - 1
         if par:
-            bad = cross_step(xlist, xbuf, pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
-                             lp, bs, fric, dp_mode, tenf, shearf, shear_limited, dt, mof, acc,
-                             final)
-            if bad >= 0:
-                err[0] = ERR_OVERLAP
-                err[1] = pair_i[bad]
-                err[2] = pair_j[bad]
-                unpack_balls(bs, pos, vel, angvel)
-                return s, NEED_NONE
-            ranges_parallel(nt, bounds, (s - wstart) % tcyc.shape[0], final, pair_i, pair_j,
-                            pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist,
-                            lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
+            # the rest of this window on the threads, in one parallel region
+            s0 = s
+            s1 = n if every <= 0 else min(n, wstart + every)
+            ctl[:] = 0
+            xerr[:] = -1
+            ctl[C_NSLOW] = nslow
+            ctl[C_DONE] = s
+            ctl[C_OPEN] = 1
+            ctl[C_TSTART] = cycle_counter()
+            window_parallel(nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr,
+                            xerr, tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr,
+                            wc_idx, bpos, bvel, bquat, bangmom, bmass, binertia, offset,
+                            wactive, wpoint_ref, half_skin2, pair_i, pair_j, pair_shear,
+                            pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, lbuf,
+                            nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
                             force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
                             bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-                            wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
-                            shear_limited, gravity, local_damping, dt, mof, tres, td2, tcyc)
-            changes = 0
-            d2max = 0.0
-            ecode = 0
-            for t in range(nt):
-                changes += tres[t, 0]
-                d2max = max(d2max, td2[t])
-                if ecode == 0 and tres[t, 1] != 0:
-                    ecode = tres[t, 1]
-                    err[0] = tres[t, 1]
-                    err[1] = tres[t, 2]
-                    err[2] = tres[t, 3]
+                            wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf,
+                            shearf, shear_limited, gravity, local_damping, dt, mof)
+            nslow = ctl[C_NSLOW]
+            if ctl[C_ECODE] != 0:
+                unpack_balls(bs, pos, vel, angvel)
+                return ctl[C_DONE], NEED_NONE
+            need = ctl[C_NEED]
+            done = ctl[C_DONE]
         else:
             # the whole sweep on this thread, as advance_serial: the same bits
+            c_start = cycle_counter()
+            final = s == n - 1
             nl[0] += 1
             changes, d2max, ecode, e1, e2 = range_step(
-                0, nb, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+                0, nb, nb, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
                 nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist0, xbuf0, acc, pe, be, bs, pos,
                 vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
                 bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel,
@@ -1421,24 +1774,23 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                 err[0] = ecode
                 err[1] = e1
                 err[2] = e2
-        if ecode == ERR_OVERLAP:
-            unpack_balls(bs, pos, vel, angvel)
-            return s, NEED_NONE
-        wsum = final or ecode != 0                 # the walls' forces (see _finish_step)
-        need = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel,
-                            bquat, bangmom, bmass, binertia, pos, vel, angvel, force, torque,
-                            body, offset, pos_ref, wpoint, wvel, wmass, wactive, wpoint_ref,
-                            gravity, local_damping, dt, half_skin2, d2max, bs, wsum)
-        if ecode != 0:
-            unpack_balls(bs, pos, vel, angvel)
-            return s, NEED_NONE
-        slot = (s - wstart) % tstep.shape[0]        # (a window starts at slot 0)
-        tstep[slot] = cycle_counter() - c_start
-        done = s + 1
+                if ecode == ERR_OVERLAP:
+                    unpack_balls(bs, pos, vel, angvel)
+                    return s, NEED_NONE
+            wsum = final or ecode != 0             # the walls' forces (see _finish_step)
+            need = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos,
+                                bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel, force,
+                                torque, body, offset, pos_ref, wpoint, wvel, wmass, wactive,
+                                wpoint_ref, gravity, local_damping, dt, half_skin2, d2max, bs,
+                                wsum)
+            if ecode != 0:
+                unpack_balls(bs, pos, vel, angvel)
+                return s, NEED_NONE
+            tstep[(s - wstart) % tstep.shape[0]] = cycle_counter() - c_start
+            done = s + 1
+        s = done
         if need != NEED_NONE:
             break
-        if par and med_ser > 0.0 and tstep[slot] > 2.0 * med_ser:
-            nslow += 1                             # a parallel cycle slower than 2 serial
         if every > 0 and par and nslow >= SLOW_ABORT:
             # a stalled thread: serial again at once, not at the end of the window
             par = False
@@ -1463,6 +1815,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                     nl[1] += 1                     # (counted: Simulation.n_rebalances)
                     bounds = nbnd
                     xlist = cross_pairs(pair_i, pair_j, bounds)
+                    xg, xgptr = cross_groups(xlist, pair_j, bounds)
                     xbuf = np.zeros((xlist.shape[0], NX))
                 # a serial window: the first time, every `probe` windows, and when
                 # the threads are slower than one (a vCPU taken by other processes)
