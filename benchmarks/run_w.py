@@ -10,9 +10,11 @@ noise: our engine (``python -m soilimpact.bench``, one thread, then each further
 count), two one-thread runs of ours at the same time (the most two threads could gain
 on the machine at that moment; ``--no-pair`` skips them, ``--pair W1`` limits them to
 W1), and LAMMPS (``lmp`` with ``lammps_w.in``, one process). It prints the medians in
-particle-steps per second and the ratios: ours/LAMMPS per workload, ours T threads / ours 1 thread, and the change of the time per
-particle-step from W1 to W2 (ours and LAMMPS's). Without ``lmp`` on the PATH the LAMMPS
-runs are skipped with a message, and our numbers are still reported.
+particle-steps per second and the ratios: ours/LAMMPS per workload, ours T threads /
+ours 1 thread, and the change of the time per particle-step from W1 to W2 (ours and
+LAMMPS's), as ratios of the medians and as medians of the ratios within each repetition.
+Without ``lmp`` on the PATH the LAMMPS runs are skipped with a message, and our numbers
+are still reported.
 """
 import argparse
 import json
@@ -42,6 +44,12 @@ def _ours_cmd(packing, box_m, steps, threads):
     cmd = [sys.executable, "-m", "soilimpact.bench", "--packing", packing, "--steps",
            str(steps), "--threads", str(threads), "--box-m", str(box_m)]
     return cmd, env
+
+
+def _rep_median(num, den):
+    """Median over the repetitions of num's speed / den's speed in the same repetition."""
+    return median([a["particle_steps_per_s"] / b["particle_steps_per_s"]
+                   for a, b in zip(num, den)])
 
 
 def run_ours(packing, box_m, steps, threads):
@@ -187,13 +195,33 @@ def main(argv=None):
             summary[f"{name}_pair_over_1t"] = med["pair"] / med["ours_1t"]
             line.append(f"two concurrent 1t runs/1t {summary[f'{name}_pair_over_1t']:.2f}")
         print("  " + line[0] + " " + ", ".join(line[1:]))
+        # the same ratios within each repetition (runs seconds apart), then their median:
+        # less exposed to a slow stretch that hits only one side of a ratio of medians
+        rr = res[name]["runs"]
+        rep = []
+        if "lammps" in rr:
+            summary[f"{name}_ours_over_lammps_rep_median"] = _rep_median(rr["ours_1t"],
+                                                                         rr["lammps"])
+            rep.append(f"ours/LAMMPS {summary[f'{name}_ours_over_lammps_rep_median']:.2f}")
+        for t in threads[1:]:
+            summary[f"{name}_{t}t_over_1t_rep_median"] = _rep_median(rr[f"ours_{t}t"],
+                                                                     rr["ours_1t"])
+            rep.append(f"{t}t/1t {summary[f'{name}_{t}t_over_1t_rep_median']:.2f}")
+        if "pair" in rr:
+            pr = _rep_median(rr["pair"], rr["ours_1t"])
+            summary[f"{name}_pair_over_1t_rep_median"] = pr
+            rep.append(f"two concurrent 1t runs/1t {pr:.2f}")
+        print("    median of the ratios within each repetition: " + ", ".join(rep))
     if "W1" in res and "W2" in res:
         for who in ["ours_1t"] + (["lammps"] if lmp else []):
             m1 = res["W1"]["median_particle_steps_per_s"][who]
             m2 = res["W2"]["median_particle_steps_per_s"][who]
             summary[f"W1_to_W2_time_per_particle_step_{who}"] = m1 / m2
+            rep = _rep_median(res["W1"]["runs"][who], res["W2"]["runs"][who])
+            summary[f"W1_to_W2_time_per_particle_step_{who}_rep_median"] = rep
             print(f"  W1 -> W2 time per particle-step, {who}: x{m1 / m2:.3f} "
-                  f"({100 * (m1 / m2 - 1):+.1f} %)")
+                  f"({100 * (m1 / m2 - 1):+.1f} %; median within each repetition "
+                  f"{100 * (rep - 1):+.1f} %)")
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"workloads": res, "summary": summary, "reps": a.reps,
