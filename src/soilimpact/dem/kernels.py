@@ -819,7 +819,7 @@ def range_step(lo, hi, xhi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bon
                shear_limited, gravity, local_damping, dt, mof):
     """One cycle of the balls lo <= b < hi and of the pairs whose first ball is among them
     (pairs to balls at or beyond xhi, the end of the thread's range, taken from xbuf; lo and
-    hi at block edges): new contacts among the pairs apart, the pairs
+    hi at block edges, or hi = N): new contacts among the pairs apart, the pairs
     in contact (as forces.pair_forces), the walls (as forces.wall_forces), the law of
     motion (as integrate.integrate_balls). Touches no ball outside [lo, hi).
 
