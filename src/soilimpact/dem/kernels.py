@@ -1506,7 +1506,6 @@ def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2
         ensure_group(t, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i, pair_j,
                      pair_shear, pair_fn, pair_bonded, lp, bs, fric, dp_mode, tenf, shearf,
                      shear_limited, dt, mof, acc, final)
-    changes = 0
     d2max = 0.0
     ecode = 0
     e1 = 0
@@ -1516,7 +1515,7 @@ def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2
         x0 = np.searchsorted(xlist, iptr[lo])
         if x0 < xlist.shape[0] and pair_i[xlist[x0]] < hi:
             xb = max(lo, (pair_i[xlist[x0]] // BALL_BLOCK) * BALL_BLOCK)
-        changes, d2max, ecode, e1, e2 = range_step(
+        _, d2max, ecode, e1, e2 = range_step(
             lo, xb, hi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
             nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
             angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
@@ -1529,23 +1528,21 @@ def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2
                              pair_j, pair_shear, pair_fn, pair_bonded, lp, bs, fric,
                              dp_mode, tenf, shearf, shear_limited, dt, mof, acc, final)
             if atomic_load(ctl, C_ABORT) == 0:
-                c2, d2, ec2, f1, f2 = range_step(
+                _, d2, ec2, f1, f2 = range_step(
                     xb, hi, hi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
                     lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe,
                     be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv,
                     fixed, body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint,
                     wdir, wradius, wextent, wvel, wmass, wfric, wshear, fric, dp_mode,
                     tenf, shearf, shear_limited, gravity, local_damping, dt, mof)
-                changes += c2
                 d2max = max(d2max, d2)
                 if ecode == 0:
                     ecode = ec2
                     e1 = f1
                     e2 = f2
-    tres[t, 0] = changes
-    tres[t, 1] = ecode
-    tres[t, 2] = e1
-    tres[t, 3] = e2
+    tres[t, 0] = ecode
+    tres[t, 1] = e1
+    tres[t, 2] = e2
     td2[t] = d2max
     tcyc[slot, t] = cycle_counter() - c0
 
@@ -1575,11 +1572,11 @@ def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, c
     d2max = 0.0
     for t in range(nt):
         d2max = max(d2max, td2[t])
-        if ecode == 0 and tres[t, 1] != 0:
-            ecode = tres[t, 1]
-            err[0] = tres[t, 1]
-            err[1] = tres[t, 2]
-            err[2] = tres[t, 3]
+        if ecode == 0 and tres[t, 0] != 0:
+            ecode = tres[t, 0]
+            err[0] = tres[t, 0]
+            err[1] = tres[t, 1]
+            err[2] = tres[t, 2]
     ctl[C_DONE] = s
     if ecode == ERR_OVERLAP:
         ctl[C_ECODE] = ecode
@@ -1601,8 +1598,7 @@ def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, c
     if med_ser > 0.0 and tstep[slot] > 2.0 * med_ser:
         nslow += 1                                 # a parallel cycle slower than 2 serial
         ctl[C_NSLOW] = nslow
-    if (need != NEED_NONE or done >= s1
-            or (every > 0 and (nslow >= SLOW_ABORT or done - wstart >= every))):
+    if need != NEED_NONE or done >= s1 or (every > 0 and nslow >= SLOW_ABORT):
         ctl[C_NEED] = need
         atomic_store(ctl, C_STOP, 1)
     else:
@@ -1707,7 +1703,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     be = np.zeros((nbb, 7))
     pack_balls(pos, vel, angvel, radius, mass, inv, fixed, body, bs)
     wout = np.zeros((bw_w.shape[0], 4))
-    tres = np.zeros((nt, 4), np.int64)
+    tres = np.zeros((nt, 3), np.int64)             # per range: error code, its two ids
     td2 = np.zeros(nt)
     tcyc = np.zeros((max(1, rebalance_every), nt), np.int64)   # time of each range
     tstep = np.zeros(max(1, rebalance_every), np.int64)        # time of each cycle
