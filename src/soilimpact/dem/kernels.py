@@ -105,6 +105,7 @@ _X86 = platform.machine().lower() in ("x86_64", "amd64", "i686", "x86")   # (cpu
 
 PF_CROSS = 16           # cross pairs ahead whose rows cross_group prefetches (W2, two
                         # threads: its serial time -35 %, 16 a little better than 8)
+PF_WALL = 32            # wall candidates ahead whose shear history is prefetched
 PF_AHEAD = 320          # balls ahead of the sweep whose rows are prefetched (a block
                         # of BALL_BLOCK plus the reach of the second balls j)
 
@@ -524,8 +525,11 @@ def cross_groups(xlist, pair_j, bounds):
 
 # ---------------------------------------------------------------- the law, in batches
 # A batch buffer holds KB contacts: field f of contact k at buf[f * KS + k] (one array, so
-# that LLVM sees no possible aliasing and vectorizes the loops over a batch).
-KB = 32
+# that LLVM sees no possible aliasing and vectorizes the loops over a batch). 128 rather
+# than 32: fewer, longer vector loops and fewer hand-overs from the pairs to the walls and
+# the law of motion (one-thread W1 +7.8 %, W2 +7 %, A/B on the AMD EPYC guest; 64 and 256
+# measured +4.3 % and +4.7 %).
+KB = 128
 KS = KB + 8             # row stride: rows 4 KiB apart would alias in the L1 cache
 # law inputs
 F_NX, F_NY, F_NZ, F_OV, F_VX, F_VY, F_VZ, F_SX, F_SY, F_SZ = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
@@ -1071,8 +1075,8 @@ def range_step(lo, hi, xhi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bon
                     nw_ = min(c_hi, c0 + KB) - c0
                     for k in range(nw_):
                         c = c0 + k
-                        if c + KB < wc_ball.shape[0]:
-                            prefetch(wsh2, wc_ball[c + KB], 3 * bw_w[c + KB])
+                        if c + PF_WALL < wc_ball.shape[0]:
+                            prefetch(wsh2, wc_ball[c + PF_WALL], 3 * bw_w[c + PF_WALL])
                         b = wc_ball[c]
                         w = bw_w[c]
                         r = radius[b]
