@@ -193,7 +193,9 @@ def compression_test(column_path, sigma3_Pa, cal, dem_si, progress_s=None, speed
             p, k_sum = 0.0, 0.0
             eps_now = 0.0 if state["h0"] is None else (state["h0"] - h) / state["h0"]
             r_w = r_out0 / math.sqrt(max(1.0 - eps_now, 1e-9))
-        if state["last"] is None or s.model.step - state["last"] >= record:
+        # the end of the test is recorded too: the curve ends where the loading stopped
+        end = state["h0"] is not None and (state["h0"] - h) / state["h0"] >= eps_max
+        if end or state["last"] is None or s.model.step - state["last"] >= record:
             state["last"] = s.model.step
             raw["height_m"].append(h)
             raw["sigma1_Pa"].append(float(m.wforce_N[platen, 2]) / (math.pi * r_w ** 2))
@@ -205,7 +207,7 @@ def compression_test(column_path, sigma3_Pa, cal, dem_si, progress_s=None, speed
                 if q.mean() >= 0.0:
                     state["h0"] = raw["height_m"][-ORIGIN_RECORDS]
                     state["origin"] = len(raw["height_m"]) - ORIGIN_RECORDS
-        if state["h0"] is not None and (state["h0"] - h) / state["h0"] >= eps_max:
+        if end:
             return True
         if confined:
             servo_wall(p, k_sum)

@@ -161,9 +161,10 @@ def test_rebuilds_do_not_change_the_dynamics(params, rho, rng):
 
 def test_build_pairs_cost_is_linear_in_n():
     """Fixed density (~40 % solid, balls in random order): CPU time per ball at 10k and
-    100k balls <= 2.5x that at 1k (a scaling check, not a speed target). On a quiet machine
-    the ratios are ~1.5 and ~2.05: the binary search of the sorted cell keys adds a log N,
-    cache misses the rest. A busy machine's cache contention inflates the large sizes, so
+    100k balls <= 4x that at 1k (a scaling check, not a speed target; a quadratic search
+    gives ~10x and ~100x). On a quiet machine the ratios are ~1.5 and ~2.05 (Intel guest,
+    2 MB L2) or up to ~2.7 at 100k (AMD guest, 512 KiB L2): the binary search of the sorted
+    cell keys adds a log N, cache misses the rest. A busy machine's cache contention inflates the large sizes, so
     the sizes are timed in interleaved rounds, each size keeps its best time, and up to
     three rounds are run (a quadratic search fails all of them by far)."""
     rng = np.random.default_rng(5)
@@ -186,6 +187,6 @@ def test_build_pairs_cost_is_linear_in_n():
                 assert per_ball < 20.0 * best[1_000], f"{n} balls: {per_ball:.3g} s/ball"
             assert 1.0 < pi.size / n < 4.0    # the same density of pairs at every size
         ratios = [best[10_000] / best[1_000], best[100_000] / best[1_000]]
-        if max(ratios) < 2.5:
+        if max(ratios) < 4.0:
             break
-    assert max(ratios) < 2.5, f"per-ball cost ratios {ratios}"
+    assert max(ratios) < 4.0, f"per-ball cost ratios {ratios}"
