@@ -49,6 +49,17 @@ def test_cylinder_pressure_of_a_ring_of_overlapping_balls():
     assert p == pytest.approx(n * kn * overlap / (2 * math.pi * R * H), rel=1e-9)
 
 
+def test_the_curve_ends_where_the_loading_stopped(tmp_path):
+    """With records far apart (one per 10^6 cycles) the curve still ends at the stop, at
+    an axial strain of at least max_axial_strain, not at the last record before it."""
+    path = tmp_path / "stack.h5"
+    lattice_column(path, radius_m=1e-3, column_radius_m=1e-3, n_layers=5)
+    res = compression_test(path, 0.0, dict(CAL, record_interval_steps=10 ** 6), DEM_SI)
+    eps = res["curve"]["axial_strain"]
+    assert len(eps) == 2 and eps[0] == 0.0
+    assert CAL["max_axial_strain"] <= eps[-1] < 1.1 * CAL["max_axial_strain"]
+
+
 def test_unconfined_compression_of_a_ball_stack_follows_its_springs(tmp_path):
     """Five touching balls on the floor (the lowest fixed) under the platen: quasi-static,
     the platen force is the series stiffness (platen-ball pi r E*, ball-ball pi r E*/2)

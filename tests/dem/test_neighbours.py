@@ -164,9 +164,10 @@ def test_build_pairs_cost_is_linear_in_n():
     100k balls <= 4x that at 1k (a scaling check, not a speed target; a quadratic search
     gives ~10x and ~100x). On a quiet machine the ratios are ~1.5 and ~2.05 (Intel guest,
     2 MB L2) or up to ~2.7 at 100k (AMD guest, 512 KiB L2): the binary search of the sorted
-    cell keys adds a log N, cache misses the rest. A busy machine's cache contention inflates the large sizes, so
-    the sizes are timed in interleaved rounds, each size keeps its best time, and up to
-    three rounds are run (a quadratic search fails all of them by far)."""
+    cell keys adds a log N, cache misses the rest. A busy machine's cache contention
+    inflates the large sizes, so the sizes are timed in interleaved rounds, each size keeps
+    its best time, and up to three rounds are run (a quadratic search fails all of them by
+    far)."""
     rng = np.random.default_rng(5)
     clouds = {}
     for n in (1_000, 10_000, 100_000):
