@@ -49,6 +49,7 @@ from .config import si
 from .dem import BlowUpError, ContactParams, Simulation
 from .dem import energy as en
 from .dem.clump import mass_properties_voxel
+from .dem.engine import active_contacts
 from .dem.io import StateFileError, load_state, save_state, write_xdmf
 from .provenance import file_sha256
 
@@ -188,12 +189,10 @@ class Impactor:
             touch = (m.body < 0) & (s < m.radius_m) & (s >= -m.radius_m) & \
                 (radial2 <= m.wradius_m[w] ** 2)
             return int(touch.sum())
-        bi = m.body[m.pair_i]
-        bj = m.body[m.pair_j]
-        sel = (bi == self.body) ^ (bj == self.body)
-        pi, pj = m.pair_i[sel], m.pair_j[sel]
-        d2 = ((m.pos_m[pj] - m.pos_m[pi]) ** 2).sum(axis=1)
-        return int((d2 < (m.radius_m[pi] + m.radius_m[pj]) ** 2).sum())
+        # overlapping pairs of a pebble with a ball of another body (no bond counted)
+        return int(active_contacts(m.pair_i, m.pair_j, m.pos_m, m.radius_m,
+                                   np.zeros(m.pair_i.shape[0], np.uint8), m.body, self.body,
+                                   np.zeros(0, np.int64)))
 
     def tilt_rad(self, m):
         """Rotation angle of the clump since it was built (0 for the disc)."""

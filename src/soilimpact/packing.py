@@ -240,6 +240,7 @@ def make_column(cfg_si, checkpoint_path=None):
             grain_density = mass_target / np.sum(4.0 / 3.0 * np.pi * radii_f ** 3)
             model.add_balls(table[:, :3], radii_f, density_kg_m3=grain_density)
             sim = Simulation(model, gen_params, **common)
+            sim.sort_balls()               # spatial order in memory: faster cycles
             prog["stage"] = "pre"
             prog["stage_start"] = model.step
         else:
@@ -270,6 +271,9 @@ def make_column(cfg_si, checkpoint_path=None):
                 sim = Simulation(model, gen_params, **common)
             else:
                 sim.rebuild()
+            # the new layer's balls were generated at random: put the whole column in
+            # spatial order in memory (faster cycles; the same physics, see dem/ordering.py)
+            sim.sort_balls()
             v_grains = float(np.sum(4.0 / 3.0 * np.pi * r_k ** 3))
             approach = z_base + v_grains / ((1.0 - APPROACH_POROSITY) * math.pi * R ** 2)
             info = compact_layer(sim, platen, tops[k], max(approach, tops[k]),

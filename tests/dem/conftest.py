@@ -9,7 +9,7 @@ Helpers are fixtures (not imports), so the suite works under any pytest import m
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from soilimpact.dem import ContactParams  # noqa: E402
+from soilimpact.dem import ContactParams, Model  # noqa: E402
 
 RHO = 2500.0      # grain density used throughout (kg/m^3)
 E_STAR = 1e8      # effective modulus, the study's 100 MPa (Pa)
@@ -46,3 +46,27 @@ def emod():
 @pytest.fixture
 def rng():
     return np.random.default_rng(20240607)
+
+
+def make_jostled_box(rng, rho):
+    """27 balls on a 3 x 3 x 3 lattice, touching, with random velocities and spins, in a
+    box of six frictional planes: contacts open and close, shear springs load."""
+    m = Model()
+    g = (np.arange(3) + 0.5) * 2.05e-3
+    X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
+    centres = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+    m.add_balls(centres, rng.uniform(0.99e-3, 1.03e-3, 27), density_kg_m3=rho)
+    m.vel_m_s[:] = rng.normal(size=(27, 3)) * 0.3
+    m.angvel_rad_s[:] = rng.normal(size=(27, 3)) * 300.0
+    for k in range(3):
+        n = np.zeros(3)
+        n[k] = 1.0
+        m.add_plane(np.zeros(3), n, fric=0.4)
+        m.add_plane(np.full(3, 6.2e-3), -n, fric=0.4)
+    return m
+
+
+@pytest.fixture
+def jostled_box():
+    """Factory: ``jostled_box(rng, rho)`` -> Model (see make_jostled_box)."""
+    return make_jostled_box

@@ -69,6 +69,49 @@ def test_build_pairs_equals_brute_force(rho, seed, n_balls, n_clumps, box, n_far
     assert np.any(near & (m.fixed[i] == 1) & (m.fixed[j] == 1))
 
 
+def _clump(m, rng, rho, centre, n, spread, r_lo, r_hi):
+    peb = centre + rng.normal(scale=spread, size=(n, 3))
+    prad = rng.uniform(r_lo, r_hi, n)
+    mass, c, tensor, _ = mass_properties_voxel(peb, prad, 0.4e-3, density_kg_m3=rho)
+    return m.add_clump(peb, prad, mass, c, tensor)
+
+
+@pytest.mark.parametrize("pebbles_last", [True, False])
+def test_build_pairs_with_pebbles_larger_than_the_grains(rho, pebbles_last):
+    """The impact's case: pebbles up to twice the largest grain (searched from the large
+    balls, beyond the grains' cells) in a clump far wider than the grains' box, clumps of
+    large pebbles touching each other, a clump mixing small and large pebbles; exactly the
+    brute-force set. pebbles_last=False adds grains after the clumps, so the large-large
+    search runs for every pebble."""
+    rng = np.random.default_rng(7)
+    m = Model()
+    m.add_balls(rng.uniform(0.0, 10e-3, (300, 3)), rng.uniform(0.8e-3, 1.2e-3, 300),
+                density_kg_m3=rho, fixed=(rng.random(300) < 0.2).astype(np.uint8))
+    # a wide flat clump of large pebbles resting on the grains
+    g = np.linspace(-20e-3, 30e-3, 12)
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    peb = np.stack([X.ravel(), Y.ravel(), np.full(X.size, 12.5e-3)], axis=1)
+    prad = np.full(peb.shape[0], 2.2e-3)
+    mass, c, tensor, _ = mass_properties_voxel(peb, prad, 1e-3, density_kg_m3=rho)
+    m.add_clump(peb, prad, mass, c, tensor)
+    _clump(m, rng, rho, np.array([5e-3, 5e-3, 5e-3]), 6, 2e-3, 1.5e-3, 2.4e-3)
+    _clump(m, rng, rho, np.array([6e-3, 4e-3, 6e-3]), 6, 2e-3, 1.5e-3, 2.4e-3)
+    _clump(m, rng, rho, np.array([3e-3, 8e-3, 3e-3]), 8, 2e-3, 0.5e-3, 2.4e-3)  # mixed
+    if not pebbles_last:
+        m.add_balls(rng.uniform(0.0, 10e-3, (50, 3)), rng.uniform(0.8e-3, 1.2e-3, 50),
+                    density_kg_m3=rho)
+    big = m.radius_m > m.radius_m[m.body < 0].max()
+    assert big.sum() > 150 and (~big & (m.body >= 0)).any()
+    for skin in (0.0, 2e-4, 1e-3):
+        pi, pj = build_pairs(m.pos_m, m.radius_m, m.body, m.fixed, skin)
+        bi, bj = brute_force_pairs(m.pos_m, m.radius_m, m.body, m.fixed, skin)
+        assert np.array_equal(pi, bi) and np.array_equal(pj, bj)
+        # every kind of pair is there: grain-pebble, pebble-pebble of two clumps
+        grain_peb = (m.body[bi] < 0) & big[bj]
+        two_clumps = big[bi] & big[bj] & (m.body[bi] != m.body[bj])
+        assert grain_peb.sum() > 10 and two_clumps.sum() > 0
+
+
 def test_build_pairs_small_inputs():
     """0, 1 and 2 balls: empty lists or the single pair."""
     for n in (0, 1):
@@ -110,26 +153,10 @@ def test_carry_history_copies_surviving_pairs_and_counts_lost_bonds(rho, rng):
     assert 0 < survived < len(new)
 
 
-def _jostled_box(rng, rho):
-    m = Model()
-    g = (np.arange(3) + 0.5) * 2.05e-3
-    X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
-    centres = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
-    m.add_balls(centres, rng.uniform(0.99e-3, 1.03e-3, 27), density_kg_m3=rho)
-    m.vel_m_s[:] = rng.normal(size=(27, 3)) * 0.3
-    m.angvel_rad_s[:] = rng.normal(size=(27, 3)) * 300.0
-    for k in range(3):
-        n = np.zeros(3)
-        n[k] = 1.0
-        m.add_plane(np.zeros(3), n, fric=0.4)
-        m.add_plane(np.full(3, 6.2e-3), -n, fric=0.4)
-    return m
-
-
-def test_rebuilds_do_not_change_the_dynamics(params, rho, rng):
+def test_rebuilds_do_not_change_the_dynamics(params, rho, rng, jostled_box):
     """Small skin (dozens of rebuilds, history carried) vs huge skin (no rebuild): the same
     trajectory to the bit, with friction, shear springs and bonds carrying history."""
-    m0 = _jostled_box(rng, rho)
+    m0 = jostled_box(rng, rho)
     p = params(fric=0.4, ks_over_kn=0.8, dp_nratio=0.1, dp_sratio=0.1, cb_tenf_N=5.0,
                cb_shearf_N=0.5)
     runs = []

@@ -25,6 +25,7 @@ from .forces import ERR_NONFINITE, ERR_OVERLAP, pair_forces, wall_forces
 from .integrate import (integrate_balls, integrate_walls, kinetic_energy,
                         stiffness_timestep)
 from .neighbours import build_pairs, carry_history, max_displacement2
+from .ordering import spatial_order
 
 log = logging.getLogger("soilimpact.dem")
 
@@ -106,6 +107,30 @@ def advance(n, pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fix
     return n, False
 
 
+@njit(cache=True)
+def active_contacts(pair_i, pair_j, pos, radius, bonded, body, with_body, per_ball):
+    """Active contacts (overlap, or a bond) of the pair list: their number, and each
+    ball's count added to ``per_ball`` (length 0: not wanted). with_body >= 0: only the
+    contacts of clump ``with_body`` with other balls (-2: every contact)."""
+    total = 0
+    count = per_ball.shape[0] > 0
+    for p in range(pair_i.shape[0]):
+        i = pair_i[p]
+        j = pair_j[p]
+        if with_body >= 0 and (body[i] == with_body) == (body[j] == with_body):
+            continue
+        dx = pos[j, 0] - pos[i, 0]
+        dy = pos[j, 1] - pos[i, 1]
+        dz = pos[j, 2] - pos[i, 2]
+        rs = radius[i] + radius[j]
+        if bonded[p] > 0 or dx * dx + dy * dy + dz * dz < rs * rs:
+            total += 1
+            if count:
+                per_ball[i] += 1
+                per_ball[j] += 1
+    return total
+
+
 class Simulation:
     """A model, its contact parameters and the run controls.
 
@@ -177,6 +202,25 @@ class Simulation:
         self.n_rebuilds += 1
         self.update_timestep()
         self._prepare()
+
+    def sort_balls(self, cell_m=None):
+        """Put the balls in spatial order in memory (``ordering.spatial_order``; cells of
+        side 2 r_max + skin, the neighbour search's, by default); the same physics, faster
+        cycles. Returns the order applied (new index -> old index)."""
+        m = self.model
+        if cell_m is None:
+            cell_m = 2.0 * float(m.radius_m.max()) + self.skin_m if m.n_balls else 1.0
+        order = spatial_order(m.pos_m, m.body, cell_m)
+        self.permute_balls(order)
+        return order
+
+    def permute_balls(self, order):
+        """Reorder the balls (new ball k is old ball ``order[k]``, see
+        ``Model.permute_balls``) between two cycles; the run goes on unchanged."""
+        self.model.permute_balls(order)
+        if self.fmag.shape[0] == len(order):
+            self.fmag = np.ascontiguousarray(self.fmag[np.asarray(order)])
+        self._k = None                     # the kernels' per-pair data are redone
 
     # ---------------------------------------------------------------- kernel data
     def _pair_key(self):
@@ -436,11 +480,10 @@ class Simulation:
     def contact_count(self):
         """Active ball-ball contacts (overlapping or bonded), per ball and in total."""
         m = self.model
-        d = np.linalg.norm(m.pos_m[m.pair_j] - m.pos_m[m.pair_i], axis=1)
-        act = (d < m.radius_m[m.pair_i] + m.radius_m[m.pair_j]) | (m.pair_bonded > 0)
-        per_ball = np.bincount(m.pair_i[act], minlength=m.n_balls) + \
-            np.bincount(m.pair_j[act], minlength=m.n_balls)
-        return per_ball, int(act.sum())
+        per_ball = np.zeros(m.n_balls, np.int64)
+        total = active_contacts(m.pair_i, m.pair_j, m.pos_m, m.radius_m, m.pair_bonded,
+                                m.body, -2, per_ball)
+        return per_ball, int(total)
 
     def place_pebbles(self):
         """Re-place pebbles after a clump was moved by hand (set-up)."""

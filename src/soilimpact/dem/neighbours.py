@@ -1,12 +1,14 @@
 """Neighbour search: a sorted cell list feeding a Verlet list with a skin.
 
 ``build_pairs`` finds every ball pair whose gap is below ``skin`` (i < j, sorted by i then
-j), excluding pebbles of the same clump and pairs of two fixed balls. Balls are binned in
-cubic cells of side 2 r_max + skin. A compact cloud gets a dense cell table (a counting
-sort: O(N + cells)); when splashed balls fly far and the box would hold more than ~4 cells
-per ball, the cells are kept sparse (a sort of the cell keys and a binary search per
-neighbour column), so memory stays O(N). Either way one pass over the balls, nine cell
-columns each (measured 6-8x faster than 27 binary searches per ball in two passes).
+j), excluding pebbles of the same clump and pairs of two fixed balls. The grains are binned
+in cubic cells of side 2 r_max + skin (r_max of the free balls; larger pebbles search the
+cells within their own reach). A compact cloud gets a dense cell table (a counting sort:
+O(N + cells)); when splashed balls fly far and the box would hold more than ~4 cells per
+ball, the cells are kept sparse (a sort of the cell keys and a binary search per neighbour
+column), so memory stays O(N). Either way one pass over the balls, nine cell columns each
+(measured 6-8x faster than 27 binary searches per ball in two passes). Sizing the cells by
+the impactor's pebbles (1.8x the grains) instead made the impact's build 1.9x slower.
 
 The list is rebuilt only when some ball has moved more than skin/2 since the last build
 (then no pair can have closed a gap of ``skin`` unseen). Contact history (shear force, bond
@@ -17,125 +19,258 @@ from numba import njit
 
 
 @njit(cache=True)
-def _cell_keys(pos, lo, inv_h, ny, nz):
+def _bin(pos, radius, members, lo, inv_h, nx, ny, nz):
+    """Cell coordinates of every ball in the grid (lo, 1 / inv_h, nx x ny x nz) and the
+    ``members`` binned by cell: (dense, cstart, skeys, order, sp, cx, cy, cz). Dense: the
+    members of cell k are order[cstart[k]:cstart[k + 1]] (a counting sort); sparse (a box
+    far larger than the cloud): order sorted by cell key ``skeys``. sp: x, y, z, r of the
+    members in that order, so a search streams through memory."""
     n = pos.shape[0]
-    keys = np.empty(n, np.int64)
     cx = np.empty(n, np.int64)
     cy = np.empty(n, np.int64)
     cz = np.empty(n, np.int64)
-    for i in range(n):
-        a = np.int64((pos[i, 0] - lo[0]) * inv_h)
-        b = np.int64((pos[i, 1] - lo[1]) * inv_h)
-        c = np.int64((pos[i, 2] - lo[2]) * inv_h)
-        cx[i], cy[i], cz[i] = a, b, c
-        keys[i] = (a * ny + b) * nz + c
-    return keys, cx, cy, cz
+    for i in range(n):                       # (non-members may lie outside the grid)
+        cx[i] = np.int64(np.floor((pos[i, 0] - lo[0]) * inv_h))
+        cy[i] = np.int64(np.floor((pos[i, 1] - lo[1]) * inv_h))
+        cz[i] = np.int64(np.floor((pos[i, 2] - lo[2]) * inv_h))
+    nm = members.shape[0]
+    keys = np.empty(nm, np.int64)
+    for t in range(nm):
+        i = members[t]
+        keys[t] = (cx[i] * ny + cy[i]) * nz + cz[i]
+    ncell = nx * ny * nz
+    dense = ncell <= 4 * nm + 4096
+    if dense:
+        cstart = np.zeros(ncell + 1, np.int64)
+        for t in range(nm):
+            cstart[keys[t] + 1] += 1
+        for k in range(ncell):
+            cstart[k + 1] += cstart[k]
+        fill = cstart[:-1].copy()
+        order = np.empty(nm, np.int64)
+        for t in range(nm):
+            order[fill[keys[t]]] = members[t]
+            fill[keys[t]] += 1
+        skeys = keys[:0]
+    else:
+        cstart = np.zeros(0, np.int64)
+        o = np.argsort(keys, kind="mergesort")
+        order = members[o]
+        skeys = keys[o]
+    sp = np.empty((nm, 4))
+    for t in range(nm):
+        j = order[t]
+        sp[t, 0] = pos[j, 0]
+        sp[t, 1] = pos[j, 1]
+        sp[t, 2] = pos[j, 2]
+        sp[t, 3] = radius[j]
+    return dense, cstart, skeys, order, sp, cx, cy, cz
+
+
+@njit(cache=True)
+def _run(dense, cstart, skeys, k0, k1):
+    """The members of the cells with keys k0..k1 (one column of cells): order[s:e]."""
+    if dense:
+        return cstart[k0], cstart[k1 + 1]
+    s = np.searchsorted(skeys, k0)
+    e = s
+    while e < skeys.shape[0] and skeys[e] <= k1:
+        e += 1
+    return s, e
+
+
+@njit(cache=True)
+def _grid_dims(pos, members, h):
+    """A grid of cells of side h over the members' box, one empty cell beyond each face."""
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    for i in members:
+        for k in range(3):
+            lo[k] = min(lo[k], pos[i, k])
+            hi[k] = max(hi[k], pos[i, k])
+    dims = np.empty(3, np.int64)
+    for k in range(3):
+        lo[k] -= h
+        dims[k] = np.int64((hi[k] + h - lo[k]) / h) + 3
+    return lo, dims[0], dims[1], dims[2]
+
+
+@njit(cache=True)
+def _emit(pair_i, pair_j, m, i, j):
+    if m == pair_i.shape[0]:
+        grown_i = np.empty(2 * m + 16, np.int64)
+        grown_j = np.empty(2 * m + 16, np.int64)
+        grown_i[:m] = pair_i[:m]
+        grown_j[:m] = pair_j[:m]
+        pair_i, pair_j = grown_i, grown_j
+    pair_i[m] = i
+    pair_j[m] = j
+    return pair_i, pair_j, m + 1
+
+
+@njit(cache=True)
+def _sort_pairs(pair_i, pair_j, n):
+    """Sort pairs (i < j) by (i, j): a counting sort by i, then j within each i."""
+    m = pair_i.shape[0]
+    start = np.zeros(n + 1, np.int64)
+    for p in range(m):
+        start[pair_i[p] + 1] += 1
+    for k in range(n):
+        start[k + 1] += start[k]
+    fill = start[:-1].copy()
+    out_i = np.empty(m, np.int64)
+    out_j = np.empty(m, np.int64)
+    for p in range(m):
+        q = fill[pair_i[p]]
+        out_i[q] = pair_i[p]
+        out_j[q] = pair_j[p]
+        fill[pair_i[p]] += 1
+    for k in range(n):
+        for q in range(start[k] + 1, start[k + 1]):     # a handful per ball
+            v = out_j[q]
+            r = q
+            while r > start[k] and out_j[r - 1] > v:
+                out_j[r] = out_j[r - 1]
+                r -= 1
+            out_j[r] = v
+    return out_i, out_j
+
+
+@njit(cache=True)
+def _collect(i, xi, yi, zi, ri, s, e, order, sp, body, fixed, skin, above_i, jb, c):
+    """Add to jb[:c] (kept sorted) every member order[s:e] within gap ``skin`` of ball i
+    (at xi, yi, zi, radius ri): not of i's clump, not both fixed, and j > i when
+    ``above_i``. Returns the new count c."""
+    for t in range(s, e):
+        j = order[t]
+        if above_i and j <= i:
+            continue
+        if body[i] >= 0 and body[i] == body[j]:
+            continue
+        if fixed[i] and fixed[j]:
+            continue
+        dx = sp[t, 0] - xi
+        dy = sp[t, 1] - yi
+        dz = sp[t, 2] - zi
+        cut = ri + sp[t, 3] + skin
+        if dx * dx + dy * dy + dz * dz < cut * cut:
+            q = c                            # insertion: a handful per ball
+            while q > 0 and jb[q - 1] > j:
+                jb[q] = jb[q - 1]
+                q -= 1
+            jb[q] = j
+            c += 1
+    return c
 
 
 @njit(cache=True)
 def build_pairs(pos, radius, body, fixed, skin):
     """Pairs (i, j), i < j, with gap < skin; returns (pair_i, pair_j) sorted by (i, j).
 
-    One pass: the three cells (a, b, c - 1 .. c + 1) of a column of the 3 x 3 x 3
-    neighbourhood have consecutive keys, so their balls are one run of the sorted keys
-    (nine lookups per ball, not 27 binary searches). A pebble after which only pebbles of its own
-    clump follow (the impactor, added last) has no pair j > i and is not searched.
+    The cells fit the free balls (side 2 r + skin, r the largest free ball): balls larger
+    than that (the impactor's pebbles, 1.8x the grains) would otherwise make every cell
+    5x the volume and every grain test 5x the candidates. Three searches:
+    grain-grain, the 27 cells around each grain (the three cells (a, b, c - 1 .. c + 1)
+    of a column have consecutive keys: nine runs per ball); large-grain, the cells within
+    r_large + r + skin of each large ball; large-large, a second grid of cells fitting the
+    largest ball. A large pebble after which only pebbles of its own clump follow (the
+    impactor, added last) has no large-large pair j > i and is not searched for one.
     """
     n = pos.shape[0]
     if n < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    rmax = radius.max()
-    h = 2.0 * rmax + skin
-    lo = np.empty(3)
-    hi = np.empty(3)
-    for k in range(3):
-        lo[k] = pos[:, k].min() - h
-        hi[k] = pos[:, k].max() + h
-    nx = np.int64((hi[0] - lo[0]) / h) + 3
-    ny = np.int64((hi[1] - lo[1]) / h) + 3
-    nz = np.int64((hi[2] - lo[2]) / h) + 3
-    keys, cx, cy, cz = _cell_keys(pos, lo, 1.0 / h, ny, nz)
-    # a compact cloud: every cell's run start by counting sort (no search); balls flung
-    # far away make the box huge: then the sorted keys and binary searches (O(N) memory)
-    dense = nx * ny * nz <= 4 * n + 4096
-    if dense:
-        cstart = np.zeros(nx * ny * nz + 1, np.int64)
-        for i in range(n):
-            cstart[keys[i] + 1] += 1
-        for k in range(nx * ny * nz):
-            cstart[k + 1] += cstart[k]
-        fill = cstart[:-1].copy()
-        order = np.empty(n, np.int64)
-        for i in range(n):
-            order[fill[keys[i]]] = i
-            fill[keys[i]] += 1
-        skeys = keys[:0]
-    else:
-        cstart = np.zeros(0, np.int64)
-        order = np.argsort(keys, kind="mergesort")
-        skeys = keys[order]
-    # tail[k]: the clump every ball of k..n-1 belongs to, or -2 (free balls, mixed clumps)
-    tail = np.empty(n, np.int64)
-    tail[n - 1] = body[n - 1] if body[n - 1] >= 0 else -2
-    for k in range(n - 2, -1, -1):
-        tail[k] = body[k] if body[k] >= 0 and tail[k + 1] == body[k] else -2
-
+    r_small = 0.0
+    for i in range(n):
+        if body[i] < 0 and radius[i] > r_small:
+            r_small = radius[i]
+    r_max = radius.max()
+    if r_small == 0.0:                       # clumps only
+        r_small = r_max
+    n_big = 0
+    for i in range(n):
+        if radius[i] > r_small:
+            n_big += 1
+    small = np.empty(n - n_big, np.int64)
+    big = np.empty(n_big, np.int64)
+    a_s = 0
+    a_b = 0
+    for i in range(n):
+        if radius[i] > r_small:
+            big[a_b] = i
+            a_b += 1
+        else:
+            small[a_s] = i
+            a_s += 1
+    h = 2.0 * r_small + skin
+    lo, nx, ny, nz = _grid_dims(pos, small, h)
+    dense, cstart, skeys, order, sp, cx, cy, cz = _bin(pos, radius, small, lo, 1.0 / h,
+                                                       nx, ny, nz)
     jb = np.empty(n, np.int64)               # the j of the current i (never grows)
-    cap = 8 * n
-    pair_i = np.empty(cap, np.int64)
-    pair_j = np.empty(cap, np.int64)
+    pair_i = np.empty(8 * n, np.int64)
+    pair_j = np.empty(8 * n, np.int64)
     m = 0
-    for i in range(n - 1):
-        if body[i] >= 0 and tail[i + 1] == body[i]:
-            continue                         # only its own clump's pebbles after it
+    # grain-grain: in the order of i, each i's j sorted, so the list comes out sorted
+    for i in small:
+        xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], radius[i]
         c = 0
         for a in range(-1, 2):
             for b in range(-1, 2):
                 k0 = ((cx[i] + a) * ny + (cy[i] + b)) * nz + (cz[i] - 1)
-                k1 = k0 + 2
-                if dense:
-                    s = cstart[k0]
-                    e = cstart[k1 + 1]
-                else:
-                    s = np.searchsorted(skeys, k0)
-                    e = s
-                    while e < n and skeys[e] <= k1:
-                        e += 1
-                for t in range(s, e):
-                    j = order[t]
-                    if j <= i:
-                        continue
-                    if body[i] >= 0 and body[i] == body[j]:
-                        continue
-                    if fixed[i] and fixed[j]:
-                        continue
-                    dx = pos[j, 0] - pos[i, 0]
-                    dy = pos[j, 1] - pos[i, 1]
-                    dz = pos[j, 2] - pos[i, 2]
-                    cut = radius[i] + radius[j] + skin
-                    if dx * dx + dy * dy + dz * dz < cut * cut:
-                        # insertion into the sorted j of this i (a handful)
-                        q = c
-                        while q > 0 and jb[q - 1] > j:
-                            jb[q] = jb[q - 1]
-                            q -= 1
-                        jb[q] = j
-                        c += 1
-        if c == 0:
-            continue
-        if m + c > cap:                      # (outside the search loops)
-            cap = max(2 * cap, m + c)
-            grown_i = np.empty(cap, np.int64)
-            grown_j = np.empty(cap, np.int64)
-            grown_i[:m] = pair_i[:m]
-            grown_j[:m] = pair_j[:m]
-            pair_i = grown_i
-            pair_j = grown_j
+                s, e = _run(dense, cstart, skeys, k0, k0 + 2)
+                c = _collect(i, xi, yi, zi, ri, s, e, order, sp, body, fixed, skin, True,
+                             jb, c)
         for q in range(c):
-            pair_i[m + q] = i
-            pair_j[m + q] = jb[q]
-        m += c
-    return pair_i[:m].copy(), pair_j[:m].copy()
+            pair_i, pair_j, m = _emit(pair_i, pair_j, m, i, jb[q])
+    if n_big == 0:
+        return pair_i[:m].copy(), pair_j[:m].copy()
+    # large-grain: from each large ball, every cell within its reach
+    for i in big:
+        xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], radius[i]
+        reach = np.int64(np.ceil((ri + r_small + skin) / h))
+        a0, a1 = max(cx[i] - reach, 0), min(cx[i] + reach, nx - 1)
+        b0, b1 = max(cy[i] - reach, 0), min(cy[i] + reach, ny - 1)
+        c0, c1 = max(cz[i] - reach, 0), min(cz[i] + reach, nz - 1)
+        if a0 > a1 or b0 > b1 or c0 > c1:
+            continue                         # out of reach of every grain
+        c = 0
+        for a in range(a0, a1 + 1):
+            for b in range(b0, b1 + 1):
+                k0 = (a * ny + b) * nz
+                s, e = _run(dense, cstart, skeys, k0 + c0, k0 + c1)
+                c = _collect(i, xi, yi, zi, ri, s, e, order, sp, body, fixed, skin, False,
+                             jb, c)
+        for q in range(c):
+            pair_i, pair_j, m = _emit(pair_i, pair_j, m, min(i, jb[q]), max(i, jb[q]))
+    # large-large: tail[k], the clump every large ball of big[k:] belongs to, or -2
+    tail = np.empty(n_big + 1, np.int64)
+    tail[n_big] = -1
+    for k in range(n_big - 1, -1, -1):
+        bk = body[big[k]]
+        tail[k] = bk if bk >= 0 and (k == n_big - 1 or tail[k + 1] == bk) else -2
+    searched = 0
+    for k in range(n_big - 1):
+        if not (body[big[k]] >= 0 and tail[k + 1] == body[big[k]]):
+            searched += 1
+    if searched > 0:
+        hb = 2.0 * r_max + skin
+        lob, nbx, nby, nbz = _grid_dims(pos, big, hb)
+        dn, cst, sk, orb, spb, bx, by, bz = _bin(pos, radius, big, lob, 1.0 / hb, nbx, nby,
+                                                 nbz)
+        for k in range(n_big - 1):
+            i = big[k]
+            if body[i] >= 0 and tail[k + 1] == body[i]:
+                continue                     # only its own clump's pebbles after it
+            xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], radius[i]
+            c = 0
+            for a in range(-1, 2):
+                for b in range(-1, 2):
+                    k0 = ((bx[i] + a) * nby + (by[i] + b)) * nbz + (bz[i] - 1)
+                    s, e = _run(dn, cst, sk, k0, k0 + 2)
+                    c = _collect(i, xi, yi, zi, ri, s, e, orb, spb, body, fixed, skin, True,
+                                 jb, c)
+            for q in range(c):
+                pair_i, pair_j, m = _emit(pair_i, pair_j, m, i, jb[q])
+    return _sort_pairs(pair_i[:m], pair_j[:m], n)
 
 
 @njit(cache=True)

@@ -213,6 +213,40 @@ class Model:
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep_mask]))
         self.invalidate_contacts()
 
+    def permute_balls(self, order):
+        """Reorder the balls: new ball k is old ball ``order[k]`` (a permutation).
+
+        Every per-ball array follows (``ball_id`` too, so outputs still name each ball);
+        the contacts are renumbered with their shear and normal forces and bonds, and kept
+        sorted by (i, j), i < j: a pair whose two balls swap order is stored the other way
+        round, with its shear force (the force on j) negated. The reference positions
+        follow their balls, so no neighbour rebuild is forced. Pebbles may move too (their
+        ``body`` follows), but the neighbour search expects each clump's pebbles last.
+        """
+        n = self.n_balls
+        order = np.asarray(order)
+        if (order.shape != (n,) or not np.issubdtype(order.dtype, np.integer)
+                or not np.array_equal(np.sort(order), np.arange(n))):
+            raise ValueError(f"permute_balls: order must be a permutation of range({n})")
+        for name in ("pos_m", "vel_m_s", "angvel_rad_s", "radius_m", "mass_kg", "inertia_kg_m2",
+                     "fixed", "body", "offset_body_m", "ball_id", "force_N", "torque_N_m",
+                     "wshear_N"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+        if self.pos_ref_m.shape[0] == n:
+            self.pos_ref_m = np.ascontiguousarray(self.pos_ref_m[order])
+        new_of_old = np.empty(n, np.int64)
+        new_of_old[order] = np.arange(n)
+        a, b = new_of_old[self.pair_i], new_of_old[self.pair_j]
+        swap = a > b
+        ni, nj = np.where(swap, b, a), np.where(swap, a, b)
+        shear = np.where(swap[:, None], -self.pair_shear_N, self.pair_shear_N)
+        by_pair = np.lexsort((nj, ni))
+        self.pair_i = np.ascontiguousarray(ni[by_pair])
+        self.pair_j = np.ascontiguousarray(nj[by_pair])
+        self.pair_shear_N = np.ascontiguousarray(shear[by_pair])
+        self.pair_fn_N = np.ascontiguousarray(self.pair_fn_N[by_pair])
+        self.pair_bonded = np.ascontiguousarray(self.pair_bonded[by_pair])
+
     def copy(self):
         kw = {}
         for f in fields(self):
