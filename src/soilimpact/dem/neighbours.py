@@ -7,8 +7,9 @@ cells within their own reach). A compact cloud gets a dense cell table (a counti
 O(N + cells)); when splashed balls fly far and the box would hold more than ~4 cells per
 ball, the cells are kept sparse (a sort of the cell keys and a binary search per neighbour
 column), so memory stays O(N). Either way one pass over the balls, nine cell columns each
-(measured 6-8x faster than 27 binary searches per ball in two passes). Sizing the cells by
-the impactor's pebbles (1.8x the grains) instead made the impact's build 1.9x slower.
+(measured 6-8x faster than 27 binary searches per ball in two passes). Cells sized by the
+impactor's pebbles (1.8x the grains), as before, took 1.4x the time of these for the
+impact's column and impactor (A/B in one process; the column alone: the same time).
 
 The list is rebuilt only when some ball has moved more than skin/2 since the last build
 (then no pair can have closed a gap of ``skin`` unseen). Contact history (shear force, bond
@@ -68,18 +69,6 @@ def _bin(pos, radius, members, lo, inv_h, nx, ny, nz):
 
 
 @njit(cache=True)
-def _run(dense, cstart, skeys, k0, k1):
-    """The members of the cells with keys k0..k1 (one column of cells): order[s:e]."""
-    if dense:
-        return cstart[k0], cstart[k1 + 1]
-    s = np.searchsorted(skeys, k0)
-    e = s
-    while e < skeys.shape[0] and skeys[e] <= k1:
-        e += 1
-    return s, e
-
-
-@njit(cache=True)
 def _grid_dims(pos, members, h):
     """A grid of cells of side h over the members' box, one empty cell beyond each face."""
     lo = np.full(3, np.inf)
@@ -93,19 +82,6 @@ def _grid_dims(pos, members, h):
         lo[k] -= h
         dims[k] = np.int64((hi[k] + h - lo[k]) / h) + 3
     return lo, dims[0], dims[1], dims[2]
-
-
-@njit(cache=True)
-def _emit(pair_i, pair_j, m, i, j):
-    if m == pair_i.shape[0]:
-        grown_i = np.empty(2 * m + 16, np.int64)
-        grown_j = np.empty(2 * m + 16, np.int64)
-        grown_i[:m] = pair_i[:m]
-        grown_j[:m] = pair_j[:m]
-        pair_i, pair_j = grown_i, grown_j
-    pair_i[m] = i
-    pair_j[m] = j
-    return pair_i, pair_j, m + 1
 
 
 @njit(cache=True)
@@ -137,30 +113,72 @@ def _sort_pairs(pair_i, pair_j, n):
 
 
 @njit(cache=True)
-def _collect(i, xi, yi, zi, ri, s, e, order, sp, body, fixed, skin, above_i, jb, c):
-    """Add to jb[:c] (kept sorted) every member order[s:e] within gap ``skin`` of ball i
-    (at xi, yi, zi, radius ri): not of i's clump, not both fixed, and j > i when
-    ``above_i``. Returns the new count c."""
-    for t in range(s, e):
-        j = order[t]
-        if above_i and j <= i:
+def _search(pos, radius, body, fixed, skin, searchers, reach, above_i, dense, cstart,
+            skeys, order, sp, cx, cy, cz, nx, ny, nz, jb, pair_i, pair_j, m):
+    """Pairs of each ball i of ``searchers`` with the binned members within gap ``skin``:
+    the cells within ``reach[k]`` cells of i (clamped to the grid), one run of consecutive
+    keys per cell column; i's own clump and fixed-fixed pairs excluded; only j > i where
+    ``above_i[k]``. Appends (min, max) to pair_i, pair_j from m on, each i's j sorted;
+    returns (pair_i, pair_j, m). One call per pass: no array-taking call per ball (numba
+    reference-counts array arguments at every call)."""
+    nmem = order.shape[0]
+    for k in range(searchers.shape[0]):
+        i = searchers[k]
+        xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], radius[i]
+        rc = reach[k]
+        a0, a1 = max(cx[i] - rc, 0), min(cx[i] + rc, nx - 1)
+        b0, b1 = max(cy[i] - rc, 0), min(cy[i] + rc, ny - 1)
+        c0, c1 = max(cz[i] - rc, 0), min(cz[i] + rc, nz - 1)
+        if a0 > a1 or b0 > b1 or c0 > c1:
+            continue                         # out of reach of every member
+        only_above = above_i[k]
+        c = 0
+        for a in range(a0, a1 + 1):
+            for b in range(b0, b1 + 1):
+                k0 = (a * ny + b) * nz + c0
+                k1 = (a * ny + b) * nz + c1
+                if dense:
+                    s = cstart[k0]
+                    e = cstart[k1 + 1]
+                else:
+                    s = np.searchsorted(skeys, k0)
+                    e = s
+                    while e < nmem and skeys[e] <= k1:
+                        e += 1
+                for t in range(s, e):
+                    j = order[t]
+                    if only_above and j <= i:
+                        continue
+                    if body[i] >= 0 and body[i] == body[j]:
+                        continue
+                    if fixed[i] and fixed[j]:
+                        continue
+                    dx = sp[t, 0] - xi
+                    dy = sp[t, 1] - yi
+                    dz = sp[t, 2] - zi
+                    cut = ri + sp[t, 3] + skin
+                    if dx * dx + dy * dy + dz * dz < cut * cut:
+                        q = c                # insertion into the sorted j of this i
+                        while q > 0 and jb[q - 1] > j:
+                            jb[q] = jb[q - 1]
+                            q -= 1
+                        jb[q] = j
+                        c += 1
+        if c == 0:
             continue
-        if body[i] >= 0 and body[i] == body[j]:
-            continue
-        if fixed[i] and fixed[j]:
-            continue
-        dx = sp[t, 0] - xi
-        dy = sp[t, 1] - yi
-        dz = sp[t, 2] - zi
-        cut = ri + sp[t, 3] + skin
-        if dx * dx + dy * dy + dz * dz < cut * cut:
-            q = c                            # insertion: a handful per ball
-            while q > 0 and jb[q - 1] > j:
-                jb[q] = jb[q - 1]
-                q -= 1
-            jb[q] = j
-            c += 1
-    return c
+        if m + c > pair_i.shape[0]:          # (outside the search loops)
+            cap = max(2 * pair_i.shape[0], m + c)
+            grown_i = np.empty(cap, np.int64)
+            grown_j = np.empty(cap, np.int64)
+            grown_i[:m] = pair_i[:m]
+            grown_j[:m] = pair_j[:m]
+            pair_i = grown_i
+            pair_j = grown_j
+        for q in range(c):
+            pair_i[m + q] = min(i, jb[q])
+            pair_j[m + q] = max(i, jb[q])
+        m += c
+    return pair_i, pair_j, m
 
 
 @njit(cache=True)
@@ -169,12 +187,14 @@ def build_pairs(pos, radius, body, fixed, skin):
 
     The cells fit the free balls (side 2 r + skin, r the largest free ball): balls larger
     than that (the impactor's pebbles, 1.8x the grains) would otherwise make every cell
-    5x the volume and every grain test 5x the candidates. Three searches:
-    grain-grain, the 27 cells around each grain (the three cells (a, b, c - 1 .. c + 1)
-    of a column have consecutive keys: nine runs per ball); large-grain, the cells within
-    r_large + r + skin of each large ball; large-large, a second grid of cells fitting the
-    largest ball. A large pebble after which only pebbles of its own clump follow (the
-    impactor, added last) has no large-large pair j > i and is not searched for one.
+    5x the volume and every grain test 5x the candidates. Two passes of ``_search``: every
+    ball against the grains (a grain searches the 27 cells around it, j > i; the three
+    cells (a, b, c - 1 .. c + 1) of a column have consecutive keys, so nine runs per ball;
+    a large ball the cells within r_large + r + skin), then the large balls against each
+    other in a second grid fitting the largest. A large pebble after which only pebbles of
+    its own clump follow (the impactor, added last) has no large-large pair j > i and is
+    not searched for one. With no large ball the pairs come out sorted; else they are
+    sorted at the end.
     """
     n = pos.shape[0]
     if n < 2:
@@ -205,71 +225,44 @@ def build_pairs(pos, radius, body, fixed, skin):
     lo, nx, ny, nz = _grid_dims(pos, small, h)
     dense, cstart, skeys, order, sp, cx, cy, cz = _bin(pos, radius, small, lo, 1.0 / h,
                                                        nx, ny, nz)
+    reach = np.ones(n, np.int64)
+    above = np.ones(n, np.bool_)
+    for k in range(n_big):
+        i = big[k]
+        reach[i] = np.int64(np.ceil((radius[i] + r_small + skin) / h))
+        above[i] = False                     # grains do not search for large balls
     jb = np.empty(n, np.int64)               # the j of the current i (never grows)
     pair_i = np.empty(8 * n, np.int64)
     pair_j = np.empty(8 * n, np.int64)
-    m = 0
-    # grain-grain: in the order of i, each i's j sorted, so the list comes out sorted
-    for i in small:
-        xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], radius[i]
-        c = 0
-        for a in range(-1, 2):
-            for b in range(-1, 2):
-                k0 = ((cx[i] + a) * ny + (cy[i] + b)) * nz + (cz[i] - 1)
-                s, e = _run(dense, cstart, skeys, k0, k0 + 2)
-                c = _collect(i, xi, yi, zi, ri, s, e, order, sp, body, fixed, skin, True,
-                             jb, c)
-        for q in range(c):
-            pair_i, pair_j, m = _emit(pair_i, pair_j, m, i, jb[q])
+    pair_i, pair_j, m = _search(pos, radius, body, fixed, skin, np.arange(n), reach, above,
+                                dense, cstart, skeys, order, sp, cx, cy, cz, nx, ny, nz,
+                                jb, pair_i, pair_j, 0)
     if n_big == 0:
         return pair_i[:m].copy(), pair_j[:m].copy()
-    # large-grain: from each large ball, every cell within its reach
-    for i in big:
-        xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], radius[i]
-        reach = np.int64(np.ceil((ri + r_small + skin) / h))
-        a0, a1 = max(cx[i] - reach, 0), min(cx[i] + reach, nx - 1)
-        b0, b1 = max(cy[i] - reach, 0), min(cy[i] + reach, ny - 1)
-        c0, c1 = max(cz[i] - reach, 0), min(cz[i] + reach, nz - 1)
-        if a0 > a1 or b0 > b1 or c0 > c1:
-            continue                         # out of reach of every grain
-        c = 0
-        for a in range(a0, a1 + 1):
-            for b in range(b0, b1 + 1):
-                k0 = (a * ny + b) * nz
-                s, e = _run(dense, cstart, skeys, k0 + c0, k0 + c1)
-                c = _collect(i, xi, yi, zi, ri, s, e, order, sp, body, fixed, skin, False,
-                             jb, c)
-        for q in range(c):
-            pair_i, pair_j, m = _emit(pair_i, pair_j, m, min(i, jb[q]), max(i, jb[q]))
     # large-large: tail[k], the clump every large ball of big[k:] belongs to, or -2
-    tail = np.empty(n_big + 1, np.int64)
-    tail[n_big] = -1
+    tail = np.empty(n_big, np.int64)
     for k in range(n_big - 1, -1, -1):
         bk = body[big[k]]
         tail[k] = bk if bk >= 0 and (k == n_big - 1 or tail[k + 1] == bk) else -2
-    searched = 0
+    n_s = 0
     for k in range(n_big - 1):
         if not (body[big[k]] >= 0 and tail[k + 1] == body[big[k]]):
-            searched += 1
-    if searched > 0:
+            n_s += 1
+    if n_s > 0:
+        searchers = np.empty(n_s, np.int64)
+        n_s = 0
+        for k in range(n_big - 1):
+            if not (body[big[k]] >= 0 and tail[k + 1] == body[big[k]]):
+                searchers[n_s] = big[k]
+                n_s += 1
         hb = 2.0 * r_max + skin
         lob, nbx, nby, nbz = _grid_dims(pos, big, hb)
         dn, cst, sk, orb, spb, bx, by, bz = _bin(pos, radius, big, lob, 1.0 / hb, nbx, nby,
                                                  nbz)
-        for k in range(n_big - 1):
-            i = big[k]
-            if body[i] >= 0 and tail[k + 1] == body[i]:
-                continue                     # only its own clump's pebbles after it
-            xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], radius[i]
-            c = 0
-            for a in range(-1, 2):
-                for b in range(-1, 2):
-                    k0 = ((bx[i] + a) * nby + (by[i] + b)) * nbz + (bz[i] - 1)
-                    s, e = _run(dn, cst, sk, k0, k0 + 2)
-                    c = _collect(i, xi, yi, zi, ri, s, e, orb, spb, body, fixed, skin, True,
-                                 jb, c)
-            for q in range(c):
-                pair_i, pair_j, m = _emit(pair_i, pair_j, m, i, jb[q])
+        pair_i, pair_j, m = _search(pos, radius, body, fixed, skin, searchers,
+                                    np.ones(n_s, np.int64), np.ones(n_s, np.bool_), dn, cst,
+                                    sk, orb, spb, bx, by, bz, nbx, nby, nbz, jb, pair_i,
+                                    pair_j, m)
     return _sort_pairs(pair_i[:m], pair_j[:m], n)
 
 
