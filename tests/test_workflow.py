@@ -95,7 +95,11 @@ def test_packing_meets_the_relative_criteria(study):
     mass = cfg["column"]["bulk_density_kg_m3"] * 3.141592653589793 * \
         (col["radius_mm"] * 1e-3) ** 2 * col["length_mm"] * 1e-3
     assert qa["mass_kg"] == pytest.approx(mass, rel=1e-9)          # grain density follows
-    assert qa["height_mm"] == pytest.approx(col["length_mm"], rel=0.05)
+    # the top is the highest ball's (max z + r): on this column, four diameters tall, one
+    # ball resting on the surface moves it by more than 5 %, so the bound is 5 % or the
+    # largest radius, whichever is larger (the study's 151 mm column: 5 %, 7.5 mm)
+    tol_mm = max(0.05 * col["length_mm"], qa["radius_max_mm"])
+    assert abs(qa["height_mm"] - col["length_mm"]) <= tol_mm
     assert qa["mean_overlap_over_mean_radius"] < 0.005
     for key in ("porosity", "porosity_per_layer", "coordination_number", "n_bonds",
                 "aratio", "max_unbalanced_force_N", "steps", "wall_s"):
