@@ -1,9 +1,10 @@
 """The soil-impact DEM engine: PFC3D's linear contact bond model on numba kernels.
 
-Layout (one idea per module): state (arrays), neighbours (cell + Verlet lists), contact
-(the law at one contact), walls (wall geometry), forces (the contact loops), clump (rigid
-bodies), integrate (law of motion, time step), energy (bookkeeping), engine (the cycle and
-its orchestration), io (HDF5 state and checkpoints).
+Layout (one idea per module): state (arrays), ordering (the balls' order in memory),
+neighbours (cell + Verlet lists), contact (the law at one contact), walls (wall
+geometry), forces (the contact loops), clump (rigid bodies), integrate (law of motion,
+time step), energy (bookkeeping), engine (the cycle and its orchestration), io (HDF5
+state and checkpoints).
 """
 from ._numba_cache import key_numba_cache
 
