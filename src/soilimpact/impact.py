@@ -189,10 +189,9 @@ class Impactor:
             touch = (m.body < 0) & (s < m.radius_m) & (s >= -m.radius_m) & \
                 (radial2 <= m.wradius_m[w] ** 2)
             return int(touch.sum())
-        # overlapping pairs of a pebble with a ball of another body (no bond counted)
-        return int(active_contacts(m.pair_i, m.pair_j, m.pos_m, m.radius_m,
-                                   np.zeros(m.pair_i.shape[0], np.uint8), m.body, self.body,
-                                   np.zeros(0, np.int64)))
+        # overlapping pairs of a pebble with a ball of another body (bonds not counted)
+        return int(active_contacts(m.pair_i, m.pair_j, m.pos_m, m.radius_m, m.pair_bonded,
+                                   False, m.body, self.body, np.zeros(0, np.int64)))
 
     def tilt_rad(self, m):
         """Rotation angle of the clump since it was built (0 for the disc)."""

@@ -108,10 +108,11 @@ def advance(n, pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fix
 
 
 @njit(cache=True)
-def active_contacts(pair_i, pair_j, pos, radius, bonded, body, with_body, per_ball):
-    """Active contacts (overlap, or a bond) of the pair list: their number, and each
-    ball's count added to ``per_ball`` (length 0: not wanted). with_body >= 0: only the
-    contacts of clump ``with_body`` with other balls (-2: every contact)."""
+def active_contacts(pair_i, pair_j, pos, radius, bonded, count_bonds, body, with_body,
+                    per_ball):
+    """Active contacts of the pair list (overlapping, or bonded when ``count_bonds``):
+    their number, and each ball's count added to ``per_ball`` (length 0: not wanted).
+    with_body >= 0: only the contacts of clump ``with_body`` with other balls (-2: all)."""
     total = 0
     count = per_ball.shape[0] > 0
     for p in range(pair_i.shape[0]):
@@ -123,7 +124,7 @@ def active_contacts(pair_i, pair_j, pos, radius, bonded, body, with_body, per_ba
         dy = pos[j, 1] - pos[i, 1]
         dz = pos[j, 2] - pos[i, 2]
         rs = radius[i] + radius[j]
-        if bonded[p] > 0 or dx * dx + dy * dy + dz * dz < rs * rs:
+        if (count_bonds and bonded[p] > 0) or dx * dx + dy * dy + dz * dz < rs * rs:
             total += 1
             if count:
                 per_ball[i] += 1
@@ -482,7 +483,7 @@ class Simulation:
         m = self.model
         per_ball = np.zeros(m.n_balls, np.int64)
         total = active_contacts(m.pair_i, m.pair_j, m.pos_m, m.radius_m, m.pair_bonded,
-                                m.body, -2, per_ball)
+                                True, m.body, -2, per_ball)
         return per_ball, int(total)
 
     def place_pebbles(self):

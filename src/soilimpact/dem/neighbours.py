@@ -244,17 +244,14 @@ def build_pairs(pos, radius, body, fixed, skin):
     for k in range(n_big - 1, -1, -1):
         bk = body[big[k]]
         tail[k] = bk if bk >= 0 and (k == n_big - 1 or tail[k + 1] == bk) else -2
+    searchers = np.empty(n_big, np.int64)
     n_s = 0
     for k in range(n_big - 1):
         if not (body[big[k]] >= 0 and tail[k + 1] == body[big[k]]):
+            searchers[n_s] = big[k]
             n_s += 1
     if n_s > 0:
-        searchers = np.empty(n_s, np.int64)
-        n_s = 0
-        for k in range(n_big - 1):
-            if not (body[big[k]] >= 0 and tail[k + 1] == body[big[k]]):
-                searchers[n_s] = big[k]
-                n_s += 1
+        searchers = searchers[:n_s]
         hb = 2.0 * r_max + skin
         lob, nbx, nby, nbz = _grid_dims(pos, big, hb)
         dn, cst, sk, orb, spb, bx, by, bz = _bin(pos, radius, big, lob, 1.0 / hb, nbx, nby,

@@ -20,6 +20,13 @@ WALL_CYLINDER = 1
 WALL_DISC = 2
 
 
+# the per-ball arrays (first axis: the ball), which follow their ball when balls are
+# removed or reordered; pos_ref_m is per ball only while the contact list is valid
+BALL_ARRAYS = ("pos_m", "vel_m_s", "angvel_rad_s", "radius_m", "mass_kg", "inertia_kg_m2",
+               "fixed", "body", "offset_body_m", "ball_id", "force_N", "torque_N_m",
+               "wshear_N")
+
+
 def _f(*shape):
     return np.zeros(shape, dtype=np.float64)
 
@@ -207,9 +214,7 @@ class Model:
         keep_mask = np.asarray(keep_mask, bool)
         if np.any(~keep_mask & (self.body >= 0)):
             raise ValueError("remove_balls: pebbles of a clump cannot be removed one by one")
-        for name in ("pos_m", "vel_m_s", "angvel_rad_s", "radius_m", "mass_kg", "inertia_kg_m2",
-                     "fixed", "body", "offset_body_m", "ball_id", "force_N", "torque_N_m",
-                     "wshear_N"):
+        for name in BALL_ARRAYS:
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep_mask]))
         self.invalidate_contacts()
 
@@ -228,9 +233,7 @@ class Model:
         if (order.shape != (n,) or not np.issubdtype(order.dtype, np.integer)
                 or not np.array_equal(np.sort(order), np.arange(n))):
             raise ValueError(f"permute_balls: order must be a permutation of range({n})")
-        for name in ("pos_m", "vel_m_s", "angvel_rad_s", "radius_m", "mass_kg", "inertia_kg_m2",
-                     "fixed", "body", "offset_body_m", "ball_id", "force_N", "torque_N_m",
-                     "wshear_N"):
+        for name in BALL_ARRAYS:
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
         if self.pos_ref_m.shape[0] == n:
             self.pos_ref_m = np.ascontiguousarray(self.pos_ref_m[order])
