@@ -446,12 +446,16 @@ def test_study_on_slurm_equals_the_local_run(cluster, local_run, tmp_path_factor
 
 
 def _impact_job(cluster, outdir, velocities):
-    """(job id, v) of an impact job RUNNING with a checkpoint on disk, else None."""
+    """(job id, v) of a job of the study's rule impact RUNNING with a checkpoint on disk,
+    else None. The comment is matched whole: the plugin writes rule_<rule>_wildcards_<values>,
+    and a replicate's impact_variant of the same velocity (rule_impact_variant_wildcards_
+    rep1_<v>) runs beside it; matching it by its ending cancelled that job while the
+    study's impact, whose checkpoint was looked at, went on to finish."""
     for jobid, state, comment in cluster.jobs():
-        if state != "RUNNING" or "impact" not in comment:
+        if state != "RUNNING":
             continue
         for v in velocities:
-            if comment.endswith(f"_{v}") and \
+            if comment == f"rule_impact_wildcards_{v}" and \
                     (outdir / "impact" / f"v{v}" / "run.ckpt.h5").is_file():
                 return jobid, v
     return None
