@@ -304,3 +304,32 @@ def test_rebalance_moves_work_off_the_slow_range():
     b2 = kn.thread_bounds(iptr, bw_ptr, nb, 2)
     changed, new = kn.rebalance(b2, zero, iptr, bw_ptr, nb)
     assert not changed and np.array_equal(new, b2)
+
+
+def test_prefetch_reach_of_each_block_follows_its_pairs(tmp_path):
+    """nseg[:, 2] (how far ahead of its balls the sweep prefetches, ``classify``): per block
+    of BALL_BLOCK balls, the largest j - i of its pairs up to PF_CAP, the larger of that
+    and the next block's, plus PF_MARGIN. Checked on a lattice of 3,000 balls in shuffled
+    order, whose pairs reach across the whole array (some beyond PF_CAP)."""
+    n = 3000
+    side = 15
+    idx = np.arange(n)
+    pos = np.stack([idx % side, (idx // side) % side, idx // side ** 2], axis=1) * 2.3e-3
+    pos = pos + 1.3e-3 + np.random.default_rng(3).uniform(-5e-5, 5e-5, (n, 3))
+    rad = np.full(n, 1.2e-3)
+    perm = np.random.default_rng(4).permutation(n)
+    sim = bench.workload_simulation(bench.workload_model(pos[perm], rad, 0.04), 1)
+    sim.cycle(1)
+    m = sim.model
+    d = m.pair_j.astype(np.int64) - m.pair_i.astype(np.int64)
+    assert d.max() > kn.PF_CAP                       # the cap is exercised
+    nblk = (n + kn.BALL_BLOCK - 1) // kn.BALL_BLOCK
+    reach = np.zeros(nblk, np.int64)
+    keep = d <= kn.PF_CAP
+    np.maximum.at(reach, m.pair_i[keep] // kn.BALL_BLOCK, d[keep])
+    expect = np.maximum(reach, np.append(reach[1:], 0)) + kn.PF_MARGIN
+    assert np.array_equal(sim._k["nseg"][:, 2], expect)
+    # sorted in space, the reach shrinks to a few layers of balls
+    sim.sort_balls()
+    sim.cycle(1)
+    assert sim._k["nseg"][:, 2].max() < expect.max()

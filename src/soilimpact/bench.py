@@ -21,6 +21,14 @@ history for ball-ball contacts and for the floor (z = 0) and the four side walls
 x = L, y = 0, y = L), no lid; gravity 9.81 m/s^2 down; density 2571 kg/m^3; dt = 1e-6 s
 fixed; Verlet skin 0.2 mm. Shear histories are carried across neighbour rebuilds.
 
+Set-up (not timed) puts the balls in spatial order in memory (``Simulation.sort_balls``),
+as LAMMPS does: it sorts its atoms into bins at set-up and every 1000 steps by default
+(``atom_modify sort``; ``lammps_w.in`` keeps the default). W1's file comes in spatial
+order already; W2's is W1 tiled 3 x 3, tile after tile, so 6 % of its pairs join balls
+~5,000 - 20,000 rows apart in memory, and sorted it runs ~1.1 - 1.2x faster (one and
+two threads, A/B in one process). The packings hardly move in the timed runs, so one sort
+at set-up keeps them in order.
+
 Remaining differences from LAMMPS ``gran/hooke/history`` + ``wall/gran hooke/history``
 (``lammps_w.in``), all of them in the engine's PFC-style law (``dem/contact.py``), which
 the benchmark does not change:
@@ -97,9 +105,11 @@ def run_benchmark(packing, steps, threads=1, box_m=0.02, n_max=None, warmup_step
     pos, rad = load_packing(packing, n_max)
     # warm-up (compilation) on a copy, so the timed run starts from the packing itself
     warm = workload_simulation(workload_model(pos, rad, box_m), threads)
+    warm.sort_balls()
     warm.cycle(warmup_steps)
     t1 = time.perf_counter()
     sim = workload_simulation(workload_model(pos, rad, box_m), threads)
+    sim.sort_balls()
     t2 = time.perf_counter()
     sim.cycle(int(steps))
     t3 = time.perf_counter()

@@ -254,7 +254,7 @@ class Simulation:
                                    p.dp_nratio, p.dp_sratio, p.gamma_n_per_s], np.float64),
                    # contact lists per block of balls, sorted into touching / apart at
                    # the next cycle (nl[2] = 1)
-                   "nseg": np.zeros(((n + kn.BALL_BLOCK - 1) // kn.BALL_BLOCK, 2), np.int64),
+                   "nseg": np.zeros(((n + kn.BALL_BLOCK - 1) // kn.BALL_BLOCK, 3), np.int64),
                    "alist": np.zeros(npair, np.uint32), "ilist": np.zeros(npair, np.uint32),
                    "gbuf": np.empty(npair, np.uint32),
                    "nl": np.array([0, 0, 1], np.int64)}

@@ -27,7 +27,8 @@ Per cycle, one sweep over the balls in index order, block by block (``range_step
   ascending pair index;
 - as soon as the sweep has passed all pairs of a ball (its terms as second ball j all come
   from lower pair indices), its wall contacts and its law of motion follow, while its
-  data is still in cache; the rows ahead of the sweep are prefetched.
+  data is still in cache; the rows ahead of the sweep are prefetched, as far ahead as the
+  block's pairs reach in memory (``classify``, PF_MARGIN).
 
 Indices into the hot arrays are unsigned (uint32 pair indices, np.uint64 loop positions):
 numba emits negative-index wraparound code for every signed index, about 10 % of a cycle.
@@ -106,8 +107,16 @@ _X86 = platform.machine().lower() in ("x86_64", "amd64", "i686", "x86")   # (cpu
 PF_CROSS = 16           # cross pairs ahead whose rows cross_group prefetches (W2, two
                         # threads: its serial time -35 %, 16 a little better than 8)
 PF_WALL = 32            # wall candidates ahead whose shear history is prefetched
-PF_AHEAD = 320          # balls ahead of the sweep whose rows are prefetched (a block
-                        # of BALL_BLOCK plus the reach of the second balls j)
+# The sweep prefetches the rows of the balls ahead of it, as far ahead as the second balls
+# j of the pairs it is about to gather reach: per block, the largest j - i of its pairs
+# (``classify``, in nseg[:, 2]) plus PF_MARGIN. A fixed distance (320 rows) was right for
+# W1's order (j - i up to ~200) and left most rows of W2 sorted into slabs of 60 x 60 mm
+# (j - i up to ~1200) to demand misses: that ran at 0.8x the speed of W2's tiled file
+# order, and at 1.2x with the reach (one thread, A/B in one process).
+PF_MARGIN = BALL_BLOCK  # rows beyond the reach: the balls of the next batch of contacts
+PF_CAP = 2048           # pairs farther apart are left out of the reach (their rows would
+                        # leave the L2 cache before the sweep gets there: a tile border of
+                        # W2's file order, the impactor's pebbles at the end)
 
 
 @intrinsic
@@ -375,7 +384,8 @@ def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, 
     """Sort the pairs into touching-or-bonded (``alist``) and apart (``ilist``) at the
     current positions, per block of balls: the pairs of block k (first ball in it) occupy
     [s0, s1) = [iptr[k * BALL_BLOCK], iptr[(k + 1) * BALL_BLOCK]) of both arrays, the
-    first nseg[k, 0] of alist's segment and the first nseg[k, 1] of ilist's, ascending.
+    first nseg[k, 0] of alist's segment and the first nseg[k, 1] of ilist's, ascending;
+    nseg[k, 2] is how far ahead of its balls the sweep prefetches (see PF_MARGIN).
     The history of a pair apart is forgotten, as the reference does."""
     nb = bs.shape[0]
     for blk in range(nseg.shape[0]):
@@ -383,9 +393,12 @@ def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, 
         s1 = iptr[min(nb, (blk + 1) * BALL_BLOCK)]
         na = 0
         ni = 0
+        reach = 0
         for p in range(s0, s1):
             i = pair_i[p]
             j = pair_j[p]
+            if j - i <= PF_CAP and j - i > reach:
+                reach = j - i
             dx = bs[j, 0] - bs[i, 0]
             dy = bs[j, 1] - bs[i, 1]
             dz = bs[j, 2] - bs[i, 2]
@@ -402,6 +415,12 @@ def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, 
                 pair_fn[p] = 0.0
         nseg[blk, 0] = na
         nseg[blk, 1] = ni
+        nseg[blk, 2] = reach
+    # the larger of a block's reach and the next one's: the rows are prefetched one by one
+    # as the sweep moves, so a jump up from one block to the next leaves rows out
+    for blk in range(nseg.shape[0]):
+        nxt = nseg[blk + 1, 2] if blk + 1 < nseg.shape[0] else 0
+        nseg[blk, 2] = max(nseg[blk, 2], nxt) + PF_MARGIN
 
 
 @njit(cache=True)
@@ -1163,11 +1182,12 @@ def range_step(lo, hi, xhi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bon
                 # ---- law of motion of the balls nxt <= b < lim (as integrate.integrate_balls)
                 for bb in range(nxt, lim):
                     b = np.uint64(bb)                  # (unsigned: no wraparound code)
-                    # the leading edge of the sweep's window of second balls j
-                    prefetch(bs, bb + PF_AHEAD, 0)
-                    prefetch(bs, bb + PF_AHEAD, 8)
-                    prefetch(acc, bb + PF_AHEAD, 0)
                     blk = bb // BALL_BLOCK
+                    # the leading edge of the sweep's window of second balls j
+                    lead = bb + nseg[blk, 2]
+                    prefetch(bs, lead, 0)
+                    prefetch(bs, lead, 8)
+                    prefetch(acc, lead, 0)
                     if blk != cmb:
                         if cmb >= 0:
                             be[cmb, 4] = e_local
