@@ -306,7 +306,7 @@ def test_rebalance_moves_work_off_the_slow_range():
     assert not changed and np.array_equal(new, b2)
 
 
-def test_prefetch_reach_of_each_block_follows_its_pairs(tmp_path):
+def test_prefetch_reach_of_each_block_follows_its_pairs():
     """nseg[:, 2] (how far ahead of its balls the sweep prefetches, ``classify``): per block
     of BALL_BLOCK balls, the largest j - i of its pairs up to PF_CAP, the larger of that
     and the next block's, plus PF_MARGIN. Checked on a lattice of 3,000 balls in shuffled

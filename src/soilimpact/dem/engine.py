@@ -253,7 +253,8 @@ class Simulation:
                    "lp": np.array([p.emod_Pa, p.ks_over_kn, p.kn_const_N_m, p.ks_const_N_m,
                                    p.dp_nratio, p.dp_sratio, p.gamma_n_per_s], np.float64),
                    # contact lists per block of balls, sorted into touching / apart at
-                   # the next cycle (nl[2] = 1)
+                   # the next cycle (nl[2] = 1); nseg: per block, their lengths and how
+                   # far ahead the sweep prefetches (kernels.classify)
                    "nseg": np.zeros(((n + kn.BALL_BLOCK - 1) // kn.BALL_BLOCK, 3), np.int64),
                    "alist": np.zeros(npair, np.uint32), "ilist": np.zeros(npair, np.uint32),
                    "gbuf": np.empty(npair, np.uint32),
