@@ -252,11 +252,12 @@ class Simulation:
                    "lbuf": np.empty(npair, np.uint32), "nwbuf": np.empty(npair, np.uint32),
                    "lp": np.array([p.emod_Pa, p.ks_over_kn, p.kn_const_N_m, p.ks_const_N_m,
                                    p.dp_nratio, p.dp_sratio, p.gamma_n_per_s], np.float64),
-                   # contact lists per block of balls, sorted into touching / apart at
-                   # the next cycle (nl[2] = 1); nseg: per block, their lengths and how
-                   # far ahead the sweep prefetches (kernels.classify)
-                   "nseg": np.zeros(((n + kn.BALL_BLOCK - 1) // kn.BALL_BLOCK, 3), np.int64),
+                   # contact lists per block of balls, sorted into touching / apart / far
+                   # apart at the next cycle (nl[2] = 1); nseg: per block, their lengths
+                   # and how far ahead the sweep prefetches (kernels.classify)
+                   "nseg": np.zeros(((n + kn.BALL_BLOCK - 1) // kn.BALL_BLOCK, 5), np.int64),
                    "alist": np.zeros(npair, np.uint32), "ilist": np.zeros(npair, np.uint32),
+                   "flist": np.zeros(npair, np.uint32), "fgap": np.zeros(npair),
                    "gbuf": np.empty(npair, np.uint32),
                    "nl": np.array([0, 0, 1], np.int64)}
         self._prepare_walls()
@@ -322,9 +323,9 @@ class Simulation:
             m.wactive, m.wfric, m.wforce_N, m.wshear_N,
             k["pi"], k["pj"], m.pair_shear_N, m.pair_fn_N, m.pair_bonded, m.pos_ref_m,
             k["wpoint_ref"], (0.5 * self.skin_m) ** 2, k["lp"], k["iptr"], k["inv"],
-            k["nseg"], k["alist"], k["ilist"], k["nl"], k["bw_ptr"], k["bw_w"], k["wk"],
-            k["wc_ptr"], k["wc_idx"], k["wc_ball"], k["bs"], k["acc"], k["lbuf"], k["nwbuf"],
-            k["gbuf"],
+            k["nseg"], k["alist"], k["ilist"], k["flist"], k["fgap"], k["nl"], k["bw_ptr"],
+            k["bw_w"], k["wk"], k["wc_ptr"], k["wc_idx"], k["wc_ball"], k["bs"], k["acc"],
+            k["lbuf"], k["nwbuf"], k["gbuf"],
             float(p.fric), int(p.dp_mode),
             float(p.cb_tenf_N), float(p.cb_shearf_N), bool(p.shear_limited), self.gravity,
             float(self.local_damping), float(self.dt_s), float(self.max_overlap_fraction),
@@ -474,6 +475,8 @@ class Simulation:
         gap = d - m.radius_m[m.pair_i] - m.radius_m[m.pair_j]
         sel = gap <= gap_m
         m.pair_bonded[sel] = 1
+        if self._k is not None:
+            self._k["nl"][2] = 1           # the kernels' contact lists sorted again
         return int(sel.sum())
 
     def unbond_all(self):

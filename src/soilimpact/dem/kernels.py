@@ -19,7 +19,10 @@ Per cycle, one sweep over the balls in index order, block by block (``range_step
   the last cycle and the others (``classify``; a pair moves between them, in place, when
   it touches or separates): a loop over all pairs would mispredict the "in contact?"
   branch for about a third of them, which costs more than a contact. The others are only
-  tested for a new contact;
+  tested for a new contact, and not even that while they are too far apart to touch: a
+  pair whose gap exceeds twice the largest displacement of a ball since the rebuild waits
+  in a third list, in ascending gap, until that displacement has grown to half its gap
+  (FAR_REL);
 - the contacts are processed in batches of ``KB``: geometry gathered into a buffer, the
   law vectorized over the batch (``linear_unbonded``, the branch-free form of
   ``contact.linear_cbond`` for unbonded contacts, same bits; bonded contacts and
@@ -73,6 +76,7 @@ from .contact import (ball_ball_stiffness, ball_wall_stiffness, dashpot_coeffici
                       linear_cbond)
 from .forces import ERR_NONFINITE, ERR_OVERLAP
 from .integrate import integrate_walls
+from .neighbours import max_displacement2
 from .walls import wall_contact, wall_in_reach
 
 BALL_BLOCK = 128        # balls per energy block (and granule of the threads' ranges)
@@ -117,6 +121,16 @@ PF_MARGIN = BALL_BLOCK  # rows beyond the reach: the balls of the next batch of 
 PF_CAP = 2048           # pairs farther apart are left out of the reach (their rows would
                         # leave the L2 cache before the sweep gets there: a tile border of
                         # W2's file order, the impactor's pebbles at the end)
+# Far pairs. At a classify (time tc), a pair apart whose gap is D - ri - rj stays apart at
+# any later time t with 2 d(t) < g = D - ri - rj - 2 d(tc), d the largest displacement of a
+# ball from its reference position (the last rebuild's): each ball moved at most
+# d(tc) + d(t) since tc. Such pairs wait in ``flist`` in ascending g, untested, and
+# range_step moves those with g <= 2 d(t) into ilist at the start of their block. The same
+# contacts, so the same bits (tests/dem/test_far_pairs.py). A settled packing moves little
+# between rebuilds: in W1 ~70 % of the pairs apart are far after 4,000 cycles; one thread
+# +8 % on W1 and W2, the impact +13 - 21 % (A/B in one process). FAR_REL: a relative
+# margin on the gap against the rounding of the distance test (d^2 < (ri + rj)^2).
+FAR_REL = 1e-9
 
 
 @intrinsic
@@ -380,19 +394,25 @@ def prepare_walls(wkind, wpoint, wdir, wradius, wextent, wmass, wactive, pos, ra
 
 
 @njit(cache=True)
-def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist, nseg):
-    """Sort the pairs into touching-or-bonded (``alist``) and apart (``ilist``) at the
-    current positions, per block of balls: the pairs of block k (first ball in it) occupy
-    [s0, s1) = [iptr[k * BALL_BLOCK], iptr[(k + 1) * BALL_BLOCK]) of both arrays, the
-    first nseg[k, 0] of alist's segment and the first nseg[k, 1] of ilist's, ascending;
-    nseg[k, 2] is how far ahead of its balls the sweep prefetches (see PF_MARGIN).
+def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist, flist,
+             fgap, nseg, d2now):
+    """Sort the pairs into touching-or-bonded (``alist``), apart (``ilist``) and far apart
+    (``flist``) at the current positions, per block of balls: the pairs of block k (first
+    ball in it) occupy [s0, s1) = [iptr[k * BALL_BLOCK], iptr[(k + 1) * BALL_BLOCK]) of the
+    three arrays, the first nseg[k, 0] of alist's segment and the first nseg[k, 1] of
+    ilist's, ascending; nseg[k, 2] is how far ahead of its balls the sweep prefetches (see
+    PF_MARGIN); flist's segment holds nseg[k, 4] far pairs in ascending ``fgap``, of which
+    the first nseg[k, 3] have since been moved to ilist (see FAR_REL).
+    d2now: the largest squared displacement of a ball since the last rebuild.
     The history of a pair apart is forgotten, as the reference does."""
     nb = bs.shape[0]
+    dc = math.sqrt(d2now)
     for blk in range(nseg.shape[0]):
         s0 = iptr[blk * BALL_BLOCK]
         s1 = iptr[min(nb, (blk + 1) * BALL_BLOCK)]
         na = 0
         ni = 0
+        nf = 0
         reach = 0
         for p in range(s0, s1):
             i = pair_i[p]
@@ -403,19 +423,37 @@ def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, 
             dy = bs[j, 1] - bs[i, 1]
             dz = bs[j, 2] - bs[i, 2]
             rsum = bs[i, BS_R] + bs[j, BS_R]
-            if pair_bonded[p] != 0 or dx * dx + dy * dy + dz * dz < rsum * rsum:
+            d2 = dx * dx + dy * dy + dz * dz
+            if pair_bonded[p] != 0 or d2 < rsum * rsum:
                 alist[s0 + na] = np.uint32(p)
                 na += 1
+                continue
+            pair_shear[p, 0] = 0.0
+            pair_shear[p, 1] = 0.0
+            pair_shear[p, 2] = 0.0
+            pair_fn[p] = 0.0
+            # apart at any time t with 2 d(t) < g (see FAR_REL); tested from then on
+            g = math.sqrt(d2) - rsum * (1.0 + FAR_REL) - 2.0 * dc
+            if g > 2.0 * dc:
+                flist[s0 + nf] = np.uint32(p)
+                fgap[s0 + nf] = g
+                nf += 1
             else:
                 ilist[s0 + ni] = np.uint32(p)
                 ni += 1
-                pair_shear[p, 0] = 0.0
-                pair_shear[p, 1] = 0.0
-                pair_shear[p, 2] = 0.0
-                pair_fn[p] = 0.0
+        if nf > 1:
+            # ascending gap: the sweep moves them to ilist from the front (range_step)
+            order = np.argsort(fgap[s0:s0 + nf])
+            fp = flist[s0:s0 + nf].copy()
+            fg = fgap[s0:s0 + nf].copy()
+            for q in range(nf):
+                flist[s0 + q] = fp[order[q]]
+                fgap[s0 + q] = fg[order[q]]
         nseg[blk, 0] = na
         nseg[blk, 1] = ni
         nseg[blk, 2] = reach
+        nseg[blk, 3] = 0
+        nseg[blk, 4] = nf
     # the larger of a block's reach and the next one's: the rows are prefetched one by one
     # as the sweep moves, so a jump up from one block to the next leaves rows out
     for blk in range(nseg.shape[0]):
@@ -834,8 +872,26 @@ def cross_group(xlist, xg, g0, g1, xbuf, pair_i, pair_j, pair_shear, pair_fn, pa
 
 
 @njit(cache=True)
-def range_step(lo, hi, xhi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
-               nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs,
+def merge_back(dst, s0, n, src, a0, a1):
+    """Merge the ascending src[a0:a1] into the ascending dst[s0:s0 + n], from the back, in
+    place: dst[s0:s0 + n + a1 - a0] ascending (dst has room)."""
+    qi = s0 + n - 1
+    qg = a1 - 1
+    m = s0 + n + a1 - a0 - 1
+    while qg >= a0:
+        if qi >= s0 and dst[qi] > src[qg]:
+            dst[m] = dst[qi]
+            qi -= 1
+        else:
+            dst[m] = src[qg]
+            qg -= 1
+        m -= 1
+
+
+@njit(cache=True)
+def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp,
+               iptr, nseg, alist, ilist, flist, fgap, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe,
+               be, bs,
                pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
                pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
                wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
@@ -845,6 +901,8 @@ def range_step(lo, hi, xhi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bon
     hi at block edges, or hi = N): new contacts among the pairs apart, the pairs
     in contact (as forces.pair_forces), the walls (as forces.wall_forces), the law of
     motion (as integrate.integrate_balls). Touches no ball outside [lo, hi).
+    d2now: the largest squared displacement of a ball since the last rebuild, at the start
+    of the cycle (the far pairs that could touch by now are tested again, see FAR_REL).
 
     Energies go to pe[block] (pairs: dash, slip, bond) and be[block] (walls: dash, slip,
     bond, work; balls: local damping, gravity, fixed supports).
@@ -862,6 +920,7 @@ def range_step(lo, hi, xhi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bon
         for c in range(7):
             be[blk, c] = 0.0
     changes = 0
+    thr = 2.0 * math.sqrt(d2now)                   # far pairs with fgap <= thr: tested again
     buf = np.zeros(NF * KS)
     typ = np.zeros(KB, np.int64)
     wsh2 = wshear.reshape((wshear.shape[0], wshear.shape[1] * 3))   # (for prefetch)
@@ -898,6 +957,22 @@ def range_step(lo, hi, xhi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bon
         s0 = iptr[blk * BALL_BLOCK]                # the block's list segments (classify)
         na = nseg[blk, 0]
         ni = nseg[blk, 1]
+        fq = nseg[blk, 3]
+        if fq < nseg[blk, 4] and fgap[np.uint64(s0 + fq)] <= thr:
+            # far pairs that could touch by now: into the pairs apart, ascending
+            f1 = fq + 1
+            while f1 < nseg[blk, 4] and fgap[np.uint64(s0 + f1)] <= thr:
+                f1 += 1
+            for a in range(s0 + fq + 1, s0 + f1):       # (a few: insertion sort)
+                v = flist[a]
+                b = a - 1
+                while b >= s0 + fq and flist[b] > v:
+                    flist[b + 1] = flist[b]
+                    b -= 1
+                flist[b + 1] = v
+            merge_back(ilist, s0, ni, flist, s0 + fq, s0 + f1)
+            ni += f1 - fq
+            nseg[blk, 3] = f1
         # pairs apart at the last cycle: new contacts? (those still apart compacted in place)
         nnew = 0
         nrem = 0
@@ -1258,18 +1333,8 @@ def range_step(lo, hi, xhi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bon
                 break
             q0 = q1
         if ngone > 0:
-            # the separated pairs into the block's ilist segment: merge from the back
-            qi = s0 + nrem - 1
-            qg = s0 + ngone - 1
-            m = s0 + nrem + ngone - 1
-            while qg >= s0:
-                if qi >= s0 and ilist[qi] > gbuf[qg]:
-                    ilist[m] = ilist[qi]
-                    qi -= 1
-                else:
-                    ilist[m] = gbuf[qg]
-                    qg -= 1
-                m -= 1
+            # the separated pairs into the block's ilist segment
+            merge_back(ilist, s0, nrem, gbuf, s0, s0 + ngone)
         nseg[blk, 0] = nsurv
         nseg[blk, 1] = nrem + ngone
     if cur >= 0:
@@ -1295,7 +1360,8 @@ def _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel
                  pos_ref, wpoint, wvel, wmass, wactive, wpoint_ref, gravity, local_damping, dt,
                  half_skin2, d2max, bs, final):
     """Energies over blocks in block order, the walls' forces and motion,
-    the clumps. Returns NEED_* for the cycle.
+    the clumps. Returns (NEED_* for the cycle, the largest squared displacement of a ball
+    since the last rebuild: d2max, the balls', with the clumps' pebbles).
 
     The force on a wall is summed every cycle only for a wall with mass (its motion needs
     it); the others' are summed in the last cycle of a call (``final``), as nothing reads
@@ -1351,15 +1417,15 @@ def _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel
                 d2max = max(d2max, ex * ex + ey * ey + ez * ez)
     integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt)
     if d2max > half_skin2:
-        return NEED_REBUILD
+        return NEED_REBUILD, d2max
     for w in range(wkind.shape[0]):
         if wactive[w]:
             ex = wpoint[w, 0] - wpoint_ref[w, 0]
             ey = wpoint[w, 1] - wpoint_ref[w, 1]
             ez = wpoint[w, 2] - wpoint_ref[w, 2]
             if ex * ex + ey * ey + ez * ez > half_skin2:
-                return NEED_WALLS
-    return NEED_NONE
+                return NEED_WALLS, d2max
+    return NEED_NONE, d2max
 
 
 @njit(cache=True)
@@ -1391,13 +1457,13 @@ def strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout, wc_ball
 
 # ---------------------------------------------------------------- the cycles
 @njit(cache=True)
-def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed, body,
-                   offset, bpos, bvel, bquat, bangmom, bmass, binertia,
-                   wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce,
-                   wshear, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos_ref,
-                   wpoint_ref, half_skin2, lp, iptr, inv, nseg, alist, ilist, nl, bw_ptr,
-                   bw_w, wk, wc_ptr, wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, fric, dp_mode,
-                   tenf, shearf, shear_limited, gravity, local_damping, dt, mof, energy, err):
+def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed, body, offset,
+                   bpos, bvel, bquat, bangmom, bmass, binertia, wkind, wpoint, wdir, wradius,
+                   wextent, wvel, wmass, wactive, wfric, wforce, wshear, pair_i, pair_j,
+                   pair_shear, pair_fn, pair_bonded, pos_ref, wpoint_ref, half_skin2, lp, iptr,
+                   inv, nseg, alist, ilist, flist, fgap, nl, bw_ptr, bw_w, wk, wc_ptr, wc_idx,
+                   wc_ball, bs, acc, lbuf, nwbuf, gbuf, fric, dp_mode, tenf, shearf, shear_limited,
+                   gravity, local_damping, dt, mof, energy, err):
     """Run up to n cycles on the calling thread; returns (cycles done, NEED_*)."""
     nb = pos.shape[0]
     npair = pair_i.shape[0]
@@ -1409,17 +1475,19 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
     xlist = np.zeros(0, np.int64)
     xbuf = np.zeros((0, NX))
     wout = np.zeros((bw_w.shape[0], 4))
+    d2now = max_displacement2(bs, pos_ref)   # (balls may have been moved since the last call)
     done = 0
     need = NEED_NONE
     for s in range(n):
         if nl[2]:
             classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist,
-                     nseg)
+                     flist, fgap, nseg, d2now)
             nl[2] = 0
         final = s == n - 1
         changes, d2max, ecode, e1, e2 = range_step(
-            0, nb, nb, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
-            nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
+            0, nb, nb, final, d2now, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp,
+            iptr, nseg, alist, ilist, flist, fgap, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
+            bs, pos, vel,
             angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
             bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
             wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
@@ -1432,10 +1500,11 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
                 unpack_balls(bs, pos, vel, angvel)
                 return s, NEED_NONE
         wsum = final or ecode != 0                 # the walls' forces (see _finish_step)
-        need = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel, bquat, bangmom, bmass, binertia,
-                            pos, vel, angvel, force, torque, body, offset, pos_ref, wpoint,
-                            wvel, wmass, wactive, wpoint_ref, gravity, local_damping, dt,
-                            half_skin2, d2max, bs, wsum)
+        need, d2now = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos,
+                                   bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel,
+                                   force, torque, body, offset, pos_ref, wpoint, wvel, wmass,
+                                   wactive, wpoint_ref, gravity, local_damping, dt,
+                                   half_skin2, d2max, bs, wsum)
         if ecode != 0:
             unpack_balls(bs, pos, vel, angvel)
             return s, NEED_NONE
@@ -1513,13 +1582,12 @@ def ensure_group(g, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i, pair_j
 
 
 @njit(cache=True)
-def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc,
-              pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist,
-              ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
-              force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w,
-              wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric,
-              wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping,
-              dt, mof):
+def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc, pair_i,
+              pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap,
+              dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel, force,
+              torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk, wc_ball,
+              wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric, wshear, fric,
+              dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof):
     """Range t of a cycle: its cross group first (the law of the pairs into its balls j,
     which precedes their own terms), then ``range_step`` over its balls up to the first
     block with a cross pair of its own (xbuf), the later ranges' groups, and the rest."""
@@ -1540,12 +1608,11 @@ def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2
         if x0 < xlist.shape[0] and pair_i[xlist[x0]] < hi:
             xb = max(lo, (pair_i[xlist[x0]] // BALL_BLOCK) * BALL_BLOCK)
         _, d2max, ecode, e1, e2 = range_step(
-            lo, xb, hi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
-            nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
-            angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
-            bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
-            wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
-            local_damping, dt, mof)
+            lo, xb, hi, final, dnow[0], pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+            nseg, alist, ilist, flist, fgap, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos,
+            vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
+            bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric,
+            wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof)
         if ecode != ERR_OVERLAP and xb < hi:
             for g in range(t + 1, nt):
                 ensure_group(g, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i,
@@ -1553,12 +1620,12 @@ def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2
                              dp_mode, tenf, shearf, shear_limited, dt, mof, acc, final)
             if atomic_load(ctl, C_ABORT) == 0:
                 _, d2, ec2, f1, f2 = range_step(
-                    xb, hi, hi, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
-                    lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe,
-                    be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv,
-                    fixed, body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint,
-                    wdir, wradius, wextent, wvel, wmass, wfric, wshear, fric, dp_mode,
-                    tenf, shearf, shear_limited, gravity, local_damping, dt, mof)
+                    xb, hi, hi, final, dnow[0], pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
+                    lp, iptr, nseg, alist, ilist, flist, fgap, lbuf, nwbuf, gbuf, xlist, xbuf, acc,
+                    pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed,
+                    body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
+                    wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
+                    shear_limited, gravity, local_damping, dt, mof)
                 d2max = max(d2max, d2)
                 if ecode == 0:
                     ecode = ec2
@@ -1572,15 +1639,15 @@ def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2
 
 
 @njit(cache=True)
-def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds,
-                 xg, xgptr, xerr, tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr,
-                 wc_idx, bpos, bvel, bquat, bangmom, bmass, binertia, offset, wactive,
-                 wpoint_ref, half_skin2, pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
-                 lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
-                 bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
-                 pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-                 wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
-                 shear_limited, gravity, local_damping, dt, mof):
+def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg,
+                 xgptr, xerr, tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos,
+                 bvel, bquat, bangmom, bmass, binertia, offset, wactive, wpoint_ref, half_skin2,
+                 pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist,
+                 flist, fgap, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
+                 angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
+                 bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
+                 wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping,
+                 dt, mof):
     """The serial end of cycle s (as the serial loop: errors, _finish_step), then the next
     cycle opened or the window stopped."""
     ecode = 0
@@ -1607,10 +1674,11 @@ def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, c
         atomic_store(ctl, C_STOP, 1)
         return
     wsum = final or ecode != 0                     # the walls' forces (see _finish_step)
-    need = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel,
-                        bquat, bangmom, bmass, binertia, pos, vel, angvel, force, torque,
-                        body, offset, pos_ref, wpoint, wvel, wmass, wactive, wpoint_ref,
-                        gravity, local_damping, dt, half_skin2, d2max, bs, wsum)
+    need, dnow[0] = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos,
+                                 bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel,
+                                 force, torque, body, offset, pos_ref, wpoint, wvel, wmass,
+                                 wactive, wpoint_ref, gravity, local_damping, dt, half_skin2,
+                                 d2max, bs, wsum)
     if ecode != 0:
         ctl[C_ECODE] = ecode
         atomic_store(ctl, C_STOP, 1)
@@ -1631,15 +1699,14 @@ def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, c
 
 
 @njit(cache=True)
-def window_worker(me, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr,
-                  tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos, bvel,
-                  bquat, bangmom, bmass, binertia, offset, wactive, wpoint_ref, half_skin2,
-                  pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist,
-                  ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
-                  force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
-                  bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel,
-                  wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited,
-                  gravity, local_damping, dt, mof):
+def window_worker(me, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr, tres,
+                  td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos, bvel, bquat,
+                  bangmom, bmass, binertia, offset, wactive, wpoint_ref, half_skin2, pair_i,
+                  pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist,
+                  fgap, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
+                  force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk,
+                  wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric, wshear,
+                  fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof):
     """One thread's part of a window: each cycle, its own range, then any not yet taken."""
     for s in range(s0, s1):
         stamp = s - s0 + 1
@@ -1655,62 +1722,60 @@ def window_worker(me, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xg
                 t -= nt
             if not claim(ctl, C_RANGES + 8 * t, stamp):
                 continue
-            run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2,
-                      tcyc, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
-                      nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs,
-                      pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed,
-                      body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir,
-                      wradius, wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf,
-                      shearf, shear_limited, gravity, local_damping, dt, mof)
+            run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc,
+                      pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist,
+                      ilist, flist, fgap, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs,
+                      pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
+                      pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
+                      wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
+                      shear_limited, gravity, local_damping, dt, mof)
             if atomic_add(ctl, C_NDONE, 1) == stamp * nt - 1:
-                finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser,
-                             ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc, tstep, err,
-                             energy, wforce, wc_ptr, wc_idx, bpos, bvel, bquat, bangmom,
-                             bmass, binertia, offset, wactive, wpoint_ref, half_skin2,
-                             pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
-                             nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe,
-                             be, bs, pos, vel, angvel, force, torque, fmag, radius, mass,
-                             inv, fixed, body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout,
-                             wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric,
-                             wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
+                finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, ctl,
+                             bounds, xg, xgptr, xerr, tres, td2, tcyc, tstep, err, energy, wforce,
+                             wc_ptr, wc_idx, bpos, bvel, bquat, bangmom, bmass, binertia, offset,
+                             wactive, wpoint_ref, half_skin2, pair_i, pair_j, pair_shear, pair_fn,
+                             pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap, dnow, lbuf,
+                             nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel, force,
+                             torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w,
+                             wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
+                             wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
                              local_damping, dt, mof)
 
 
 @njit(cache=True, parallel=True)
-def window_parallel(nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr,
-                    tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos,
-                    bvel, bquat, bangmom, bmass, binertia, offset, wactive, wpoint_ref,
-                    half_skin2, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
-                    nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs,
-                    pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
-                    pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-                    wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
-                    shear_limited, gravity, local_damping, dt, mof):
+def window_parallel(nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr, tres, td2,
+                    tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos, bvel, bquat, bangmom,
+                    bmass, binertia, offset, wactive, wpoint_ref, half_skin2, pair_i, pair_j,
+                    pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap,
+                    dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel, force,
+                    torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk,
+                    wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric,
+                    wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt,
+                    mof):
     """The parallel region of a window: ``window_worker`` on each of the nt numba threads.
     (A function of its own: ``advance_parallel`` re-cuts the ranges between windows, and
     numba's parallel lowering does not allow arrays re-bound around a prange.)"""
     for t in prange(nt):
-        window_worker(t, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr,
-                      xerr, tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx,
-                      bpos, bvel, bquat, bangmom, bmass, binertia, offset, wactive,
-                      wpoint_ref, half_skin2, pair_i, pair_j, pair_shear, pair_fn,
-                      pair_bonded, lp, iptr, nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist,
-                      xbuf, acc, pe, be, bs, pos, vel, angvel, force, torque, fmag, radius,
-                      mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout,
-                      wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric, wshear,
-                      fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping,
-                      dt, mof)
+        window_worker(t, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr, tres,
+                      td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos, bvel, bquat,
+                      bangmom, bmass, binertia, offset, wactive, wpoint_ref, half_skin2, pair_i,
+                      pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist,
+                      flist, fgap, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
+                      angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
+                      bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
+                      wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
+                      local_damping, dt, mof)
 
 
 @njit(cache=True)
-def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, force, torque,
-                     fmag, radius, mass, fixed, body, offset, bpos, bvel, bquat, bangmom,
-                     bmass, binertia, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
-                     wactive, wfric, wforce, wshear, pair_i, pair_j, pair_shear, pair_fn,
-                     pair_bonded, pos_ref, wpoint_ref, half_skin2, lp, iptr, inv, nseg, alist,
-                     ilist, nl, bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball, bs, acc, lbuf, nwbuf,
-                     gbuf, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping,
-                     dt, mof, energy, err):
+def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, force, torque, fmag,
+                     radius, mass, fixed, body, offset, bpos, bvel, bquat, bangmom, bmass,
+                     binertia, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric,
+                     wforce, wshear, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos_ref,
+                     wpoint_ref, half_skin2, lp, iptr, inv, nseg, alist, ilist, flist, fgap, nl,
+                     bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, fric,
+                     dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof, energy,
+                     err):
     """``advance_serial`` on ``nthreads`` numba threads (ball ranges, see the module
     docstring): the same bits for any thread count."""
     nb = pos.shape[0]
@@ -1727,6 +1792,9 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     be = np.zeros((nbb, 7))
     pack_balls(pos, vel, angvel, radius, mass, inv, fixed, body, bs)
     wout = np.zeros((bw_w.shape[0], 4))
+    # the largest squared displacement since the rebuild, at the start of each cycle
+    # (finish_cycle writes it before it opens the next one)
+    dnow = np.full(1, max_displacement2(bs, pos_ref))
     tres = np.zeros((nt, 3), np.int64)             # per range: error code, its two ids
     td2 = np.zeros(nt)
     tcyc = np.zeros((max(1, rebalance_every), nt), np.int64)   # time of each range
@@ -1750,7 +1818,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     while s < n:
         if nl[2]:
             classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist,
-                     nseg)
+                     flist, fgap, nseg, dnow[0])
             nl[2] = 0
         if par:
             # the rest of this window on the threads, in one parallel region
@@ -1766,8 +1834,9 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                             xerr, tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr,
                             wc_idx, bpos, bvel, bquat, bangmom, bmass, binertia, offset,
                             wactive, wpoint_ref, half_skin2, pair_i, pair_j, pair_shear,
-                            pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, lbuf,
-                            nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
+                            pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap,
+                            dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
+                            angvel,
                             force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
                             bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
                             wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf,
@@ -1784,11 +1853,11 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
             final = s == n - 1
             nl[0] += 1
             changes, d2max, ecode, e1, e2 = range_step(
-                0, nb, nb, final, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
-                nseg, alist, ilist, lbuf, nwbuf, gbuf, xlist0, xbuf0, acc, pe, be, bs, pos,
-                vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
-                bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel,
-                wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
+                0, nb, nb, final, dnow[0], pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp,
+                iptr, nseg, alist, ilist, flist, fgap, lbuf, nwbuf, gbuf, xlist0, xbuf0, acc, pe,
+                be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
+                pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent,
+                wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
                 local_damping, dt, mof)
             if ecode != 0:
                 err[0] = ecode
@@ -1798,11 +1867,11 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                     unpack_balls(bs, pos, vel, angvel)
                     return s, NEED_NONE
             wsum = final or ecode != 0             # the walls' forces (see _finish_step)
-            need = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos,
-                                bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel, force,
-                                torque, body, offset, pos_ref, wpoint, wvel, wmass, wactive,
-                                wpoint_ref, gravity, local_damping, dt, half_skin2, d2max, bs,
-                                wsum)
+            need, dnow[0] = _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind,
+                                         bpos, bvel, bquat, bangmom, bmass, binertia, pos,
+                                         vel, angvel, force, torque, body, offset, pos_ref,
+                                         wpoint, wvel, wmass, wactive, wpoint_ref, gravity,
+                                         local_damping, dt, half_skin2, d2max, bs, wsum)
             if ecode != 0:
                 unpack_balls(bs, pos, vel, angvel)
                 return s, NEED_NONE
