@@ -1,10 +1,11 @@
 """The far pairs of the fast kernels (``kernels.classify``, FAR_REL): pairs apart whose gap
-exceeds twice the largest displacement since the rebuild are not tested for contact until
-they could touch. They must change no bit: the trajectories equal the plain reference loop
+exceeds what their balls can have moved since the rebuild (bounded per block of balls) are
+not tested for contact until they could touch. They must change no bit: the trajectories equal the plain reference loop
 (which tests every pair every cycle) while balls move fast enough that far pairs are moved
 back into the tested list many times between rebuilds, when balls are moved from outside
 between two calls, and when bonds are installed on pairs the sweep does not look at. And
-the lists stay what they claim: per block a partition of its pairs, a far pair really apart.
+the lists stay what they claim: per block a partition of its pairs, a far pair really apart;
+one fast ball leaves the far pairs of the other blocks alone.
 """
 import dataclasses
 
@@ -56,7 +57,7 @@ def _check_lists(sim):
     for blk in range(nseg.shape[0]):
         s0 = iptr[blk * kn.BALL_BLOCK]
         s1 = iptr[min(m.n_balls, (blk + 1) * kn.BALL_BLOCK)]
-        na, ni, _, fq, fe = nseg[blk]
+        na, ni, _, fq, fe, _ = nseg[blk]
         a = k["alist"][s0:s0 + na]
         i = k["ilist"][s0:s0 + ni]
         f = k["flist"][s0 + fq:s0 + fe]
@@ -135,3 +136,31 @@ def test_bonds_installed_on_far_pairs_act_at_once():
     assert fast.n_rebuilds == rebuilds                # the same pair list
     held = far[fast.model.pair_bonded[far] != 0]
     assert held.size > 10 and np.all(fast.model.pair_fn_N[held] != 0.0)   # ... they pull
+
+
+def test_one_fast_ball_leaves_the_far_pairs_of_the_other_blocks_alone():
+    """The bound is per block (kernels.far_threshold): one ball flung at 2 m/s moves 0.4
+    skin, twice that exceeds most gaps, yet the other blocks keep most of their far pairs
+    (the lattice's slight overlaps set them moving a little too)."""
+    fast, ref, _ = _lattice(0.0)
+    for sim in (fast, ref):
+        sim.model.vel_m_s[0] = (2.0, 0.0, 0.0)
+    fast.cycle(1)
+    ref.cycle(1, reference=True)
+    k = fast._k
+    far_before = k["nseg"][:, 4] - k["nseg"][:, 3]
+    fast.cycle(39)
+    ref.cycle(39, reference=True)
+    _assert_same(fast, ref)
+    assert fast.n_rebuilds == 1
+    m = fast.model
+    d_now = np.sqrt(((m.pos_m - m.pos_ref_m) ** 2).sum(axis=1).max())
+    gaps = k["fgap"][np.concatenate([np.arange(k["iptr"][b * kn.BALL_BLOCK],
+                                               k["iptr"][b * kn.BALL_BLOCK] + k["nseg"][b, 4])
+                                     for b in range(k["nseg"].shape[0])])]
+    far_after = k["nseg"][:, 4] - k["nseg"][:, 3]
+    global_keeps = np.sum(gaps > 2.0 * d_now)       # (what one bound for all would keep)
+    assert 2.0 * d_now > np.median(gaps)
+    assert far_after[0] < 0.5 * far_before[0]        # the fast ball's block tests most ...
+    assert far_after[1:].sum() > 1.5 * global_keeps  # ... the other blocks few of theirs
+    _check_lists(fast)

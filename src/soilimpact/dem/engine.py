@@ -239,6 +239,7 @@ class Simulation:
         changed (``_check_prepared``)."""
         m, p = self.model, self.params
         n, npair = m.n_balls, m.pair_i.shape[0]
+        nblk = (n + kn.BALL_BLOCK - 1) // kn.BALL_BLOCK
         # working arrays allocated by numpy (transparent huge pages: fewer TLB misses)
         pi, pj = np.empty(npair, np.uint32), np.empty(npair, np.uint32)
         iptr, inv = np.empty(n + 1, np.int64), np.empty((n, 2))
@@ -255,9 +256,10 @@ class Simulation:
                    # contact lists per block of balls, sorted into touching / apart / far
                    # apart at the next cycle (nl[2] = 1); nseg: per block, their lengths
                    # and how far ahead the sweep prefetches (kernels.classify)
-                   "nseg": np.zeros(((n + kn.BALL_BLOCK - 1) // kn.BALL_BLOCK, 5), np.int64),
+                   "nseg": np.zeros((nblk, 6), np.int64),
                    "alist": np.zeros(npair, np.uint32), "ilist": np.zeros(npair, np.uint32),
                    "flist": np.zeros(npair, np.uint32), "fgap": np.zeros(npair),
+                   "bdisp": np.zeros(nblk),        # per block: its balls' largest displacement
                    "gbuf": np.empty(npair, np.uint32),
                    "nl": np.array([0, 0, 1], np.int64)}
         self._prepare_walls()
@@ -323,9 +325,9 @@ class Simulation:
             m.wactive, m.wfric, m.wforce_N, m.wshear_N,
             k["pi"], k["pj"], m.pair_shear_N, m.pair_fn_N, m.pair_bonded, m.pos_ref_m,
             k["wpoint_ref"], (0.5 * self.skin_m) ** 2, k["lp"], k["iptr"], k["inv"],
-            k["nseg"], k["alist"], k["ilist"], k["flist"], k["fgap"], k["nl"], k["bw_ptr"],
-            k["bw_w"], k["wk"], k["wc_ptr"], k["wc_idx"], k["wc_ball"], k["bs"], k["acc"],
-            k["lbuf"], k["nwbuf"], k["gbuf"],
+            k["nseg"], k["alist"], k["ilist"], k["flist"], k["fgap"], k["bdisp"], k["nl"],
+            k["bw_ptr"], k["bw_w"], k["wk"], k["wc_ptr"], k["wc_idx"], k["wc_ball"], k["bs"],
+            k["acc"], k["lbuf"], k["nwbuf"], k["gbuf"],
             float(p.fric), int(p.dp_mode),
             float(p.cb_tenf_N), float(p.cb_shearf_N), bool(p.shear_limited), self.gravity,
             float(self.local_damping), float(self.dt_s), float(self.max_overlap_fraction),

@@ -20,8 +20,8 @@ Per cycle, one sweep over the balls in index order, block by block (``range_step
   it touches or separates): a loop over all pairs would mispredict the "in contact?"
   branch for about a third of them, which costs more than a contact. The others are only
   tested for a new contact, and not even that while they are too far apart to touch: a
-  pair whose gap exceeds twice the largest displacement of a ball since the rebuild waits
-  in a third list, in ascending gap, until that displacement has grown to half its gap
+  pair whose gap exceeds what its two balls can have moved since the rebuild (bounded per
+  block of balls) waits in a third list, in ascending gap, until that bound reaches it
   (FAR_REL);
 - the contacts are processed in batches of ``KB``: geometry gathered into a buffer, the
   law vectorized over the batch (``linear_unbonded``, the branch-free form of
@@ -76,7 +76,6 @@ from .contact import (ball_ball_stiffness, ball_wall_stiffness, dashpot_coeffici
                       linear_cbond)
 from .forces import ERR_NONFINITE, ERR_OVERLAP
 from .integrate import integrate_walls
-from .neighbours import max_displacement2
 from .walls import wall_contact, wall_in_reach
 
 BALL_BLOCK = 128        # balls per energy block (and granule of the threads' ranges)
@@ -121,15 +120,19 @@ PF_MARGIN = BALL_BLOCK  # rows beyond the reach: the balls of the next batch of 
 PF_CAP = 2048           # pairs farther apart are left out of the reach (their rows would
                         # leave the L2 cache before the sweep gets there: a tile border of
                         # W2's file order, the impactor's pebbles at the end)
-# Far pairs. At a classify (time tc), a pair apart whose gap is D - ri - rj stays apart at
-# any later time t with 2 d(t) < g = D - ri - rj - 2 d(tc), d the largest displacement of a
-# ball from its reference position (the last rebuild's): each ball moved at most
-# d(tc) + d(t) since tc. Such pairs wait in ``flist`` in ascending g, untested, and
-# range_step moves those with g <= 2 d(t) into ilist at the start of their block. The same
-# contacts, so the same bits (tests/dem/test_far_pairs.py). A settled packing moves little
-# between rebuilds: in W1 ~70 % of the pairs apart are far after 4,000 cycles; one thread
-# +8 % on W1 and W2, the impact +13 - 21 % (A/B in one process). FAR_REL: a relative
-# margin on the gap against the rounding of the distance test (d^2 < (ri + rj)^2).
+# Far pairs. Let e_i(t) be how far ball i has moved from its reference position (the last
+# rebuild's). A pair apart at a classify (time tc) with gap D - ri - rj stays apart at any
+# later t with e_i(t) + e_j(t) < g = D - ri - rj - e_i(tc) - e_j(tc): each ball moved at
+# most e(tc) + e(t) since tc. e(t) is bounded per block of balls (``bdisp``, kept by the
+# law of motion): for the pairs of block k, by bdisp[k] plus the largest bdisp of the
+# blocks their second balls are in (``far_threshold``), so a few fast balls (a rattler,
+# the impactor) keep only their own blocks' pairs tested. Such pairs wait in ``flist`` in
+# ascending g, untested, and range_step moves those with g at or below the bound into
+# ilist at the start of their block; a block whose pairs reach into another thread's range
+# takes the bound of all balls, 2 max e(t). The same contacts, so the same bits
+# (tests/dem/test_far_pairs.py). A settled packing moves little between rebuilds: W1
+# keeps ~70 % of its pairs apart far for thousands of cycles. FAR_REL: a relative margin
+# on the gap against the rounding of the distance test (d^2 < (ri + rj)^2).
 FAR_REL = 1e-9
 
 
@@ -394,22 +397,55 @@ def prepare_walls(wkind, wpoint, wdir, wradius, wextent, wmass, wactive, pos, ra
 
 
 @njit(cache=True)
-def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist, flist,
-             fgap, nseg, d2now):
+def block_displacements(bs, pos_ref, bdisp):
+    """bdisp[k]: the largest displacement of a ball of block k from its reference position
+    (the last rebuild's); returns the largest squared displacement of any ball."""
+    bdisp[:] = 0.0
+    d2max = 0.0
+    for b in range(bs.shape[0]):
+        ex = bs[b, 0] - pos_ref[b, 0]
+        ey = bs[b, 1] - pos_ref[b, 1]
+        ez = bs[b, 2] - pos_ref[b, 2]
+        d2 = ex * ex + ey * ey + ez * ez
+        d2max = max(d2max, d2)
+        blk = b // BALL_BLOCK
+        bdisp[blk] = max(bdisp[blk], math.sqrt(d2))
+    return d2max
+
+
+@njit(cache=True, inline="always")
+def far_threshold(blk, nseg, bdisp):
+    """What the balls of block blk and of their partners' blocks (up to nseg[blk, 5]) may
+    have moved, together, since the rebuild: the far pairs of block blk with a gap above it
+    cannot touch (FAR_REL)."""
+    m = bdisp[blk]
+    for c in range(blk + 1, nseg[blk, 5] + 1):
+        m = max(m, bdisp[c])
+    return bdisp[blk] + m
+
+
+@njit(cache=True)
+def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr, alist, ilist,
+             flist, fgap, bdisp, nseg):
     """Sort the pairs into touching-or-bonded (``alist``), apart (``ilist``) and far apart
     (``flist``) at the current positions, per block of balls: the pairs of block k (first
     ball in it) occupy [s0, s1) = [iptr[k * BALL_BLOCK], iptr[(k + 1) * BALL_BLOCK]) of the
     three arrays, the first nseg[k, 0] of alist's segment and the first nseg[k, 1] of
     ilist's, ascending; nseg[k, 2] is how far ahead of its balls the sweep prefetches (see
     PF_MARGIN); flist's segment holds nseg[k, 4] far pairs in ascending ``fgap``, of which
-    the first nseg[k, 3] have since been moved to ilist (see FAR_REL).
-    d2now: the largest squared displacement of a ball since the last rebuild.
+    the first nseg[k, 3] have since been moved to ilist; nseg[k, 5] is the last block of
+    the second balls of its pairs (see FAR_REL). Fills bdisp (block_displacements).
     The history of a pair apart is forgotten, as the reference does."""
     nb = bs.shape[0]
-    dc = math.sqrt(d2now)
+    block_displacements(bs, pos_ref, bdisp)
     for blk in range(nseg.shape[0]):
         s0 = iptr[blk * BALL_BLOCK]
         s1 = iptr[min(nb, (blk + 1) * BALL_BLOCK)]
+        jmax = blk * BALL_BLOCK
+        for p in range(s0, s1):
+            jmax = max(jmax, np.int64(pair_j[p]))
+        nseg[blk, 5] = jmax // BALL_BLOCK
+        thr = far_threshold(blk, nseg, bdisp)
         na = 0
         ni = 0
         nf = 0
@@ -432,9 +468,13 @@ def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, 
             pair_shear[p, 1] = 0.0
             pair_shear[p, 2] = 0.0
             pair_fn[p] = 0.0
-            # apart at any time t with 2 d(t) < g (see FAR_REL); tested from then on
-            g = math.sqrt(d2) - rsum * (1.0 + FAR_REL) - 2.0 * dc
-            if g > 2.0 * dc:
+            # the gap less what both balls have moved since the rebuild (FAR_REL)
+            ei = math.sqrt((bs[i, 0] - pos_ref[i, 0]) ** 2 + (bs[i, 1] - pos_ref[i, 1]) ** 2
+                           + (bs[i, 2] - pos_ref[i, 2]) ** 2)
+            ej = math.sqrt((bs[j, 0] - pos_ref[j, 0]) ** 2 + (bs[j, 1] - pos_ref[j, 1]) ** 2
+                           + (bs[j, 2] - pos_ref[j, 2]) ** 2)
+            g = math.sqrt(d2) - rsum * (1.0 + FAR_REL) - ei - ej
+            if g > thr:
                 flist[s0 + nf] = np.uint32(p)
                 fgap[s0 + nf] = g
                 nf += 1
@@ -890,19 +930,19 @@ def merge_back(dst, s0, n, src, a0, a1):
 
 @njit(cache=True)
 def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp,
-               iptr, nseg, alist, ilist, flist, fgap, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe,
-               be, bs,
-               pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
-               pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-               wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
-               shear_limited, gravity, local_damping, dt, mof):
+               iptr, nseg, alist, ilist, flist, fgap, bdisp, lbuf, nwbuf, gbuf, xlist, xbuf, acc,
+               pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
+               pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent,
+               wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
+               local_damping, dt, mof):
     """One cycle of the balls lo <= b < hi and of the pairs whose first ball is among them
     (pairs to balls at or beyond xhi, the end of the thread's range, taken from xbuf; lo and
     hi at block edges, or hi = N): new contacts among the pairs apart, the pairs
     in contact (as forces.pair_forces), the walls (as forces.wall_forces), the law of
     motion (as integrate.integrate_balls). Touches no ball outside [lo, hi).
     d2now: the largest squared displacement of a ball since the last rebuild, at the start
-    of the cycle (the far pairs that could touch by now are tested again, see FAR_REL).
+    of the cycle; bdisp: the largest displacement per block (the far pairs that could touch
+    by now are tested again, see FAR_REL; the law of motion updates bdisp).
 
     Energies go to pe[block] (pairs: dash, slip, bond) and be[block] (walls: dash, slip,
     bond, work; balls: local damping, gravity, fixed supports).
@@ -920,7 +960,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
         for c in range(7):
             be[blk, c] = 0.0
     changes = 0
-    thr = 2.0 * math.sqrt(d2now)                   # far pairs with fgap <= thr: tested again
+    thr_all = 2.0 * math.sqrt(d2now)               # (FAR_REL: the bound for every pair)
     buf = np.zeros(NF * KS)
     typ = np.zeros(KB, np.int64)
     wsh2 = wshear.reshape((wshear.shape[0], wshear.shape[1] * 3))   # (for prefetch)
@@ -945,6 +985,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
     e_local = 0.0
     e_grav = 0.0
     e_fixed = 0.0
+    bd2 = 0.0                                      # ... and of the block's displacement
     d2max = 0.0
     ecode = 0
     eball = 0
@@ -958,6 +999,11 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
         na = nseg[blk, 0]
         ni = nseg[blk, 1]
         fq = nseg[blk, 3]
+        # what the block's pairs may have moved since the rebuild: from the blocks' own
+        # displacements (bdisp) while they are all this range's, which only it writes
+        thr = thr_all
+        if nseg[blk, 5] * BALL_BLOCK < xhi:
+            thr = far_threshold(blk, nseg, bdisp)
         if fq < nseg[blk, 4] and fgap[np.uint64(s0 + fq)] <= thr:
             # far pairs that could touch by now: into the pairs apart, ascending
             f1 = fq + 1
@@ -1268,10 +1314,12 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                             be[cmb, 4] = e_local
                             be[cmb, 5] = e_grav
                             be[cmb, 6] = e_fixed
+                            bdisp[cmb] = math.sqrt(bd2)
                         cmb = blk
                         e_local = 0.0
                         e_grav = 0.0
                         e_fixed = 0.0
+                        bd2 = 0.0
                     fx = acc[b, 0]
                     fy = acc[b, 1]
                     fz = acc[b, 2]
@@ -1328,6 +1376,8 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                     d2 = ex * ex + ey * ey + ez * ez
                     if d2 > d2max:
                         d2max = d2
+                    if d2 > bd2:
+                        bd2 = d2
                 nxt = lim
             if q1 >= nL:
                 break
@@ -1350,6 +1400,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
         be[cmb, 4] = e_local
         be[cmb, 5] = e_grav
         be[cmb, 6] = e_fixed
+        bdisp[cmb] = math.sqrt(bd2)
     return changes, d2max, ecode, eball, eball
 
 
@@ -1358,7 +1409,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
 def _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel, bquat,
                  bangmom, bmass, binertia, pos, vel, angvel, force, torque, body, offset,
                  pos_ref, wpoint, wvel, wmass, wactive, wpoint_ref, gravity, local_damping, dt,
-                 half_skin2, d2max, bs, final):
+                 half_skin2, d2max, bs, bdisp, final):
     """Energies over blocks in block order, the walls' forces and motion,
     the clumps. Returns (NEED_* for the cycle, the largest squared displacement of a ball
     since the last rebuild: d2max, the balls', with the clumps' pebbles).
@@ -1414,7 +1465,10 @@ def _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel
                 ex = pos[i, 0] - pos_ref[i, 0]
                 ey = pos[i, 1] - pos_ref[i, 1]
                 ez = pos[i, 2] - pos_ref[i, 2]
-                d2max = max(d2max, ex * ex + ey * ey + ez * ez)
+                d2 = ex * ex + ey * ey + ez * ez
+                d2max = max(d2max, d2)
+                blk = i // BALL_BLOCK              # (the sweep left the pebbles out)
+                bdisp[blk] = max(bdisp[blk], math.sqrt(d2))
     integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt)
     if d2max > half_skin2:
         return NEED_REBUILD, d2max
@@ -1461,9 +1515,9 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
                    bpos, bvel, bquat, bangmom, bmass, binertia, wkind, wpoint, wdir, wradius,
                    wextent, wvel, wmass, wactive, wfric, wforce, wshear, pair_i, pair_j,
                    pair_shear, pair_fn, pair_bonded, pos_ref, wpoint_ref, half_skin2, lp, iptr,
-                   inv, nseg, alist, ilist, flist, fgap, nl, bw_ptr, bw_w, wk, wc_ptr, wc_idx,
-                   wc_ball, bs, acc, lbuf, nwbuf, gbuf, fric, dp_mode, tenf, shearf, shear_limited,
-                   gravity, local_damping, dt, mof, energy, err):
+                   inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
+                   wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, fric, dp_mode, tenf, shearf,
+                   shear_limited, gravity, local_damping, dt, mof, energy, err):
     """Run up to n cycles on the calling thread; returns (cycles done, NEED_*)."""
     nb = pos.shape[0]
     npair = pair_i.shape[0]
@@ -1475,23 +1529,22 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
     xlist = np.zeros(0, np.int64)
     xbuf = np.zeros((0, NX))
     wout = np.zeros((bw_w.shape[0], 4))
-    d2now = max_displacement2(bs, pos_ref)   # (balls may have been moved since the last call)
+    d2now = block_displacements(bs, pos_ref, bdisp)   # (balls may have been moved since)
     done = 0
     need = NEED_NONE
     for s in range(n):
         if nl[2]:
-            classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist,
-                     flist, fgap, nseg, d2now)
+            classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr, alist,
+                     ilist, flist, fgap, bdisp, nseg)
             nl[2] = 0
         final = s == n - 1
         changes, d2max, ecode, e1, e2 = range_step(
-            0, nb, nb, final, d2now, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp,
-            iptr, nseg, alist, ilist, flist, fgap, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
-            bs, pos, vel,
-            angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
-            bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
-            wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
-            local_damping, dt, mof)
+            0, nb, nb, final, d2now, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+            nseg, alist, ilist, flist, fgap, bdisp, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
+            bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
+            bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
+            wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt,
+            mof)
         if ecode != 0:
             err[0] = ecode
             err[1] = e1
@@ -1504,7 +1557,7 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
                                    bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel,
                                    force, torque, body, offset, pos_ref, wpoint, wvel, wmass,
                                    wactive, wpoint_ref, gravity, local_damping, dt,
-                                   half_skin2, d2max, bs, wsum)
+                                   half_skin2, d2max, bs, bdisp, wsum)
         if ecode != 0:
             unpack_balls(bs, pos, vel, angvel)
             return s, NEED_NONE
@@ -1584,10 +1637,10 @@ def ensure_group(g, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i, pair_j
 @njit(cache=True)
 def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc, pair_i,
               pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap,
-              dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel, force,
-              torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk, wc_ball,
-              wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric, wshear, fric,
-              dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof):
+              bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
+              force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk,
+              wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric, wshear,
+              fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof):
     """Range t of a cycle: its cross group first (the law of the pairs into its balls j,
     which precedes their own terms), then ``range_step`` over its balls up to the first
     block with a cross pair of its own (xbuf), the later ranges' groups, and the rest."""
@@ -1609,10 +1662,11 @@ def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2
             xb = max(lo, (pair_i[xlist[x0]] // BALL_BLOCK) * BALL_BLOCK)
         _, d2max, ecode, e1, e2 = range_step(
             lo, xb, hi, final, dnow[0], pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
-            nseg, alist, ilist, flist, fgap, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos,
-            vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
-            bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric,
-            wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof)
+            nseg, alist, ilist, flist, fgap, bdisp, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
+            bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
+            bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
+            wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt,
+            mof)
         if ecode != ERR_OVERLAP and xb < hi:
             for g in range(t + 1, nt):
                 ensure_group(g, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i,
@@ -1621,11 +1675,11 @@ def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2
             if atomic_load(ctl, C_ABORT) == 0:
                 _, d2, ec2, f1, f2 = range_step(
                     xb, hi, hi, final, dnow[0], pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
-                    lp, iptr, nseg, alist, ilist, flist, fgap, lbuf, nwbuf, gbuf, xlist, xbuf, acc,
-                    pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed,
-                    body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-                    wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
-                    shear_limited, gravity, local_damping, dt, mof)
+                    lp, iptr, nseg, alist, ilist, flist, fgap, bdisp, lbuf, nwbuf, gbuf, xlist,
+                    xbuf, acc, pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass,
+                    inv, fixed, body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint,
+                    wdir, wradius, wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf,
+                    shearf, shear_limited, gravity, local_damping, dt, mof)
                 d2max = max(d2max, d2)
                 if ecode == 0:
                     ecode = ec2
@@ -1643,8 +1697,8 @@ def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, c
                  xgptr, xerr, tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos,
                  bvel, bquat, bangmom, bmass, binertia, offset, wactive, wpoint_ref, half_skin2,
                  pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist,
-                 flist, fgap, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
-                 angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
+                 flist, fgap, bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos,
+                 vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
                  bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
                  wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping,
                  dt, mof):
@@ -1678,7 +1732,7 @@ def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, c
                                  bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel,
                                  force, torque, body, offset, pos_ref, wpoint, wvel, wmass,
                                  wactive, wpoint_ref, gravity, local_damping, dt, half_skin2,
-                                 d2max, bs, wsum)
+                                 d2max, bs, bdisp, wsum)
     if ecode != 0:
         ctl[C_ECODE] = ecode
         atomic_store(ctl, C_STOP, 1)
@@ -1703,10 +1757,11 @@ def window_worker(me, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xg
                   td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos, bvel, bquat,
                   bangmom, bmass, binertia, offset, wactive, wpoint_ref, half_skin2, pair_i,
                   pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist,
-                  fgap, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
-                  force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk,
-                  wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric, wshear,
-                  fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof):
+                  fgap, bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
+                  angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
+                  bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
+                  wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
+                  local_damping, dt, mof):
     """One thread's part of a window: each cycle, its own range, then any not yet taken."""
     for s in range(s0, s1):
         stamp = s - s0 + 1
@@ -1724,8 +1779,8 @@ def window_worker(me, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xg
                 continue
             run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc,
                       pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist,
-                      ilist, flist, fgap, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs,
-                      pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
+                      ilist, flist, fgap, bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
+                      bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
                       pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
                       wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
                       shear_limited, gravity, local_damping, dt, mof)
@@ -1734,12 +1789,12 @@ def window_worker(me, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xg
                              bounds, xg, xgptr, xerr, tres, td2, tcyc, tstep, err, energy, wforce,
                              wc_ptr, wc_idx, bpos, bvel, bquat, bangmom, bmass, binertia, offset,
                              wactive, wpoint_ref, half_skin2, pair_i, pair_j, pair_shear, pair_fn,
-                             pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap, dnow, lbuf,
-                             nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel, force,
-                             torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w,
-                             wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
-                             wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
-                             local_damping, dt, mof)
+                             pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap, bdisp, dnow,
+                             lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
+                             force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
+                             bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel,
+                             wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited,
+                             gravity, local_damping, dt, mof)
 
 
 @njit(cache=True, parallel=True)
@@ -1747,8 +1802,8 @@ def window_parallel(nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgpt
                     tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos, bvel, bquat, bangmom,
                     bmass, binertia, offset, wactive, wpoint_ref, half_skin2, pair_i, pair_j,
                     pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap,
-                    dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel, force,
-                    torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk,
+                    bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
+                    force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk,
                     wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric,
                     wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt,
                     mof):
@@ -1760,11 +1815,11 @@ def window_parallel(nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgpt
                       td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos, bvel, bquat,
                       bangmom, bmass, binertia, offset, wactive, wpoint_ref, half_skin2, pair_i,
                       pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist,
-                      flist, fgap, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
-                      angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
-                      bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
-                      wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
-                      local_damping, dt, mof)
+                      flist, fgap, bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs,
+                      pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
+                      pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
+                      wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
+                      shear_limited, gravity, local_damping, dt, mof)
 
 
 @njit(cache=True)
@@ -1772,10 +1827,10 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                      radius, mass, fixed, body, offset, bpos, bvel, bquat, bangmom, bmass,
                      binertia, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric,
                      wforce, wshear, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos_ref,
-                     wpoint_ref, half_skin2, lp, iptr, inv, nseg, alist, ilist, flist, fgap, nl,
-                     bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, fric,
-                     dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof, energy,
-                     err):
+                     wpoint_ref, half_skin2, lp, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp,
+                     nl, bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf,
+                     fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof,
+                     energy, err):
     """``advance_serial`` on ``nthreads`` numba threads (ball ranges, see the module
     docstring): the same bits for any thread count."""
     nb = pos.shape[0]
@@ -1794,7 +1849,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     wout = np.zeros((bw_w.shape[0], 4))
     # the largest squared displacement since the rebuild, at the start of each cycle
     # (finish_cycle writes it before it opens the next one)
-    dnow = np.full(1, max_displacement2(bs, pos_ref))
+    dnow = np.full(1, block_displacements(bs, pos_ref, bdisp))
     tres = np.zeros((nt, 3), np.int64)             # per range: error code, its two ids
     td2 = np.zeros(nt)
     tcyc = np.zeros((max(1, rebalance_every), nt), np.int64)   # time of each range
@@ -1817,8 +1872,8 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     s = 0
     while s < n:
         if nl[2]:
-            classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, iptr, alist, ilist,
-                     flist, fgap, nseg, dnow[0])
+            classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr, alist,
+                     ilist, flist, fgap, bdisp, nseg)
             nl[2] = 0
         if par:
             # the rest of this window on the threads, in one parallel region
@@ -1834,7 +1889,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                             xerr, tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr,
                             wc_idx, bpos, bvel, bquat, bangmom, bmass, binertia, offset,
                             wactive, wpoint_ref, half_skin2, pair_i, pair_j, pair_shear,
-                            pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap,
+                            pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap, bdisp,
                             dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
                             angvel,
                             force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
@@ -1854,11 +1909,11 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
             nl[0] += 1
             changes, d2max, ecode, e1, e2 = range_step(
                 0, nb, nb, final, dnow[0], pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp,
-                iptr, nseg, alist, ilist, flist, fgap, lbuf, nwbuf, gbuf, xlist0, xbuf0, acc, pe,
-                be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
-                pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent,
-                wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
-                local_damping, dt, mof)
+                iptr, nseg, alist, ilist, flist, fgap, bdisp, lbuf, nwbuf, gbuf, xlist0, xbuf0,
+                acc, pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed,
+                body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
+                wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited,
+                gravity, local_damping, dt, mof)
             if ecode != 0:
                 err[0] = ecode
                 err[1] = e1
@@ -1871,7 +1926,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                                          bpos, bvel, bquat, bangmom, bmass, binertia, pos,
                                          vel, angvel, force, torque, body, offset, pos_ref,
                                          wpoint, wvel, wmass, wactive, wpoint_ref, gravity,
-                                         local_damping, dt, half_skin2, d2max, bs, wsum)
+                                         local_damping, dt, half_skin2, d2max, bs, bdisp, wsum)
             if ecode != 0:
                 unpack_balls(bs, pos, vel, angvel)
                 return s, NEED_NONE
