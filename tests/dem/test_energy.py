@@ -105,9 +105,6 @@ def test_energy_balance_with_friction_dashpots_gravity_converges_first_order(par
     assert errs[1] / errs[0] == pytest.approx(0.5, abs=0.1)
 
 
-@pytest.mark.xfail(strict=True, reason="engine bug: integrate_walls applies gravity to a wall "
-                   "with mass but books no E_GRAVITY work (latent: gravity is 0 in the "
-                   "impact stage); fixing it needs the energy array in integrate_walls")
 def test_free_falling_massive_wall_books_its_gravity_work(params):
     """A free (mass > 0) plane wall falling under g with nothing to hit: its kinetic energy
     comes from gravity, so the balance must hold (to O(g dt / v), ~1e-3 here)."""

@@ -101,7 +101,7 @@ def advance(n, pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fix
             return s, False
         integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel, force,
                          torque, body, offset, gravity, local_damping, dt, energy)
-        integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt)
+        integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt, energy)
         if max_displacement2(pos, pos_ref) > half_skin2:
             return s + 1, True
     return n, False

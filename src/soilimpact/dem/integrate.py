@@ -66,16 +66,22 @@ def integrate_balls(pos, vel, angvel, force, torque, mass, inertia, fixed, body,
 
 
 @njit(cache=True)
-def integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt):
-    """Driven walls move at their velocity; walls with mass are free rigid translators."""
+def integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt, energy):
+    """Driven walls move at their velocity; walls with mass are free rigid translators,
+    pulled by gravity too, whose work on them is booked as on the balls (with the new
+    half-step velocity), as their kinetic energy is in the balance."""
+    e_grav = 0.0
     for w in range(wpoint.shape[0]):
         if not wactive[w]:
             continue
         if wmass[w] > 0.0:
             for k in range(3):
-                wvel[w, k] += (wforce[w, k] / wmass[w] + gravity[k]) * dt
+                v = wvel[w, k] + (wforce[w, k] / wmass[w] + gravity[k]) * dt
+                e_grav += wmass[w] * gravity[k] * v * dt
+                wvel[w, k] = v
         for k in range(3):
             wpoint[w, k] += wvel[w, k] * dt
+    energy[7] += e_grav
 
 
 @njit(cache=True)

@@ -1469,7 +1469,7 @@ def _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel
                 d2max = max(d2max, d2)
                 blk = i // BALL_BLOCK              # (the sweep left the pebbles out)
                 bdisp[blk] = max(bdisp[blk], math.sqrt(d2))
-    integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt)
+    integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt, energy)
     if d2max > half_skin2:
         return NEED_REBUILD, d2max
     for w in range(wkind.shape[0]):
