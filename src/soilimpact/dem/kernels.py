@@ -76,6 +76,7 @@ from .contact import (ball_ball_stiffness, ball_wall_stiffness, dashpot_coeffici
                       linear_cbond)
 from .forces import ERR_NONFINITE, ERR_OVERLAP
 from .integrate import integrate_walls
+from .neighbours import displacement2
 from .walls import wall_contact, wall_in_reach
 
 BALL_BLOCK = 128        # balls per energy block (and granule of the threads' ranges)
@@ -403,10 +404,7 @@ def block_displacements(bs, pos_ref, bdisp):
     bdisp[:] = 0.0
     d2max = 0.0
     for b in range(bs.shape[0]):
-        ex = bs[b, 0] - pos_ref[b, 0]
-        ey = bs[b, 1] - pos_ref[b, 1]
-        ez = bs[b, 2] - pos_ref[b, 2]
-        d2 = ex * ex + ey * ey + ez * ez
+        d2 = displacement2(bs, pos_ref, b)
         d2max = max(d2max, d2)
         blk = b // BALL_BLOCK
         bdisp[blk] = max(bdisp[blk], math.sqrt(d2))
@@ -469,10 +467,8 @@ def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr
             pair_shear[p, 2] = 0.0
             pair_fn[p] = 0.0
             # the gap less what both balls have moved since the rebuild (FAR_REL)
-            ei = math.sqrt((bs[i, 0] - pos_ref[i, 0]) ** 2 + (bs[i, 1] - pos_ref[i, 1]) ** 2
-                           + (bs[i, 2] - pos_ref[i, 2]) ** 2)
-            ej = math.sqrt((bs[j, 0] - pos_ref[j, 0]) ** 2 + (bs[j, 1] - pos_ref[j, 1]) ** 2
-                           + (bs[j, 2] - pos_ref[j, 2]) ** 2)
+            ei = math.sqrt(displacement2(bs, pos_ref, i))
+            ej = math.sqrt(displacement2(bs, pos_ref, j))
             g = math.sqrt(d2) - rsum * (1.0 + FAR_REL) - ei - ej
             if g > thr:
                 flist[s0 + nf] = np.uint32(p)
@@ -1462,10 +1458,7 @@ def _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel
                     bs[i, BS_X + k] = pos[i, k]
                     bs[i, BS_V + k] = vel[i, k]
                     bs[i, BS_W + k] = angvel[i, k]
-                ex = pos[i, 0] - pos_ref[i, 0]
-                ey = pos[i, 1] - pos_ref[i, 1]
-                ez = pos[i, 2] - pos_ref[i, 2]
-                d2 = ex * ex + ey * ey + ez * ez
+                d2 = displacement2(pos, pos_ref, i)
                 d2max = max(d2max, d2)
                 blk = i // BALL_BLOCK              # (the sweep left the pebbles out)
                 bdisp[blk] = max(bdisp[blk], math.sqrt(d2))

@@ -290,15 +290,22 @@ def carry_history(old_i, old_j, old_shear, old_fn, old_bonded, new_i, new_j, n_b
     return shear, fn, bonded, lost_bonds
 
 
+@njit(cache=True, inline="always")
+def displacement2(pos, pos_ref, i):
+    """Squared displacement of ball i since the last build (pos: x, y, z in its first three
+    columns, as the fast kernels' packed rows too)."""
+    dx = pos[i, 0] - pos_ref[i, 0]
+    dy = pos[i, 1] - pos_ref[i, 1]
+    dz = pos[i, 2] - pos_ref[i, 2]
+    return dx * dx + dy * dy + dz * dz
+
+
 @njit(cache=True)
 def max_displacement2(pos, pos_ref):
     """Largest squared displacement since the last build."""
     m = 0.0
     for i in range(pos.shape[0]):
-        dx = pos[i, 0] - pos_ref[i, 0]
-        dy = pos[i, 1] - pos_ref[i, 1]
-        dz = pos[i, 2] - pos_ref[i, 2]
-        d2 = dx * dx + dy * dy + dz * dz
+        d2 = displacement2(pos, pos_ref, i)
         if d2 > m:
             m = d2
     return m
