@@ -11,9 +11,9 @@ a slurm.conf that is not its own is there already. On it:
 - the tiny study of tests/test_workflow.py runs with ``--workflow-profile
   workflow/profiles/slurm`` and gives the same numbers as a local run (every HDF5 dataset
   and attribute, every JSON value and table, apart from wall-clock fields and the outdir);
-- an impact job cancelled with ``scancel`` mid-run makes that Snakemake run fail; the
-  rerun (``--rerun-incomplete``) resumes it from its checkpoint and again gives the local
-  run's numbers.
+- an impact job cancelled with ``scancel`` mid-run (the packing and the impacts asked
+  for) makes that Snakemake run fail; the rerun (``--rerun-incomplete``) resumes it from
+  its checkpoint and again gives the local run's numbers.
 
 Skipped, with the reason, where the cluster cannot be had: not root, Linux only, slurm-wlm
 or munge not installed (``.ci/run`` tries ``apt-get install slurm-wlm munge`` when it
@@ -462,12 +462,17 @@ def _impact_job(cluster, outdir, velocities):
 
 
 def test_a_cancelled_impact_resumes_on_rerun(cluster, local_run, tmp_path_factory):
+    """Only the packing and the impacts are asked for (their metrics as targets): the rest
+    of the study (compression tests, replicate, figures) adds nothing to what a cancel and
+    a resume can break, and ran for minutes on every CI. Their outputs are compared with
+    the local run of the whole study."""
     local_out, _ = local_run
     root = tmp_path_factory.mktemp("cancel")
     cfg, f = write_config(root, "out")
     out = Path(cfg["outdir"])
     vels = [f"{v:g}" for v in cfg["velocities_m_s"]]
-    cmd = snakemake_cmd(f, *slurm_args(cluster, root / "slurm_logs"))
+    targets = [str(out / "impact" / f"v{v}" / "metrics.json") for v in vels]
+    cmd = snakemake_cmd(f, *slurm_args(cluster, root / "slurm_logs"), *targets)
     log = open(root / "first.log", "w")
     # no retry: the cancelled job fails this run, as when a run is interrupted for good
     first = subprocess.Popen(cmd + ["--retries", "0"], cwd=REPO, env=cluster.env,
@@ -495,4 +500,9 @@ def test_a_cancelled_impact_resumes_on_rerun(cluster, local_run, tmp_path_factor
     impact_log = (out / "logs" / "impact" / f"v{v}.log").read_text()
     assert "resumed from checkpoint" in impact_log
     assert not (out / "impact" / f"v{v}" / "run.ckpt.h5").exists()  # removed when done
-    assert differences(local_out, out) == []
+    produced = {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()}
+    for u in vels:
+        assert {f"impact/v{u}/metrics.json", f"impact/v{u}/run.h5"} <= produced, sorted(produced)
+    assert "packing/column.h5" in produced, sorted(produced)
+    # every file this run made equals the local run's (which made them and the rest)
+    assert differences(out, local_out) == []
