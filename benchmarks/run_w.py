@@ -46,6 +46,29 @@ def _ours_cmd(packing, box_m, steps, threads):
     return cmd, env
 
 
+TIMING = [("serial_over_parallel_cycle", "cycle gain"),
+          ("ranges_over_serial_cycle", "ranges' time / serial cycle"),
+          ("slowest_over_mean_range", "wait"),
+          ("cycle_over_slowest_range", "hand-over")]
+
+
+def _timing_text(tt):
+    """The in-process split of a threaded run (``Simulation.thread_timing``), for its line."""
+    if not tt or tt.get("serial_over_parallel_cycle") is None:
+        return ""
+    return "; in process: " + ", ".join(f"{label} {tt[key]:.3f}" for key, label in TIMING)
+
+
+def _timing_medians(runs):
+    """Medians over the repetitions of each ``thread_timing`` ratio (None if not measured)."""
+    out = {}
+    for key, _ in TIMING:
+        vals = [r["thread_timing"][key] for r in runs
+                if r.get("thread_timing") and r["thread_timing"].get(key) is not None]
+        out[key] = median(vals) if vals else None
+    return out
+
+
 def _rep_median(num, den):
     """Median over the repetitions of num's speed / den's speed in the same repetition."""
     return median([a["particle_steps_per_s"] / b["particle_steps_per_s"]
@@ -149,7 +172,7 @@ def main(argv=None):
                     r = run_ours(packing, w["box_m"], steps[name], t)
                     runs[name][f"ours_{t}t"].append(r)
                     extra = (f", {r.get('n_serial_cycles', 0)} serial cycles"
-                             if t > 1 else "")
+                             + _timing_text(r.get("thread_timing")) if t > 1 else "")
                     print(f"{name} rep {rep + 1}: ours {t} thread(s) "
                           f"{r['particle_steps_per_s']:.3e} particle-steps/s "
                           f"(wall {r['wall_s']:.2f} s, compile {r['compile_s']:.1f} s, "
@@ -212,6 +235,13 @@ def main(argv=None):
             summary[f"{name}_pair_over_1t_rep_median"] = pr
             rep.append(f"two concurrent 1t runs/1t {pr:.2f}")
         print("    median of the ratios within each repetition: " + ", ".join(rep))
+        for t in threads[1:]:
+            tm = _timing_medians(rr[f"ours_{t}t"])
+            summary[f"{name}_{t}t_thread_timing"] = tm
+            if tm["serial_over_parallel_cycle"] is not None:
+                print(f"    {t} threads in process (medians; cycle gain = {t} / (ranges' "
+                      f"time / serial cycle x wait x hand-over)): " + ", ".join(
+                          f"{label} {tm[key]:.3f}" for key, label in TIMING))
     if "W1" in res and "W2" in res:
         for who in ["ours_1t"] + (["lammps"] if lmp else []):
             m1 = res["W1"]["median_particle_steps_per_s"][who]

@@ -1,7 +1,9 @@
 """The benchmark entry point and the engine's determinism across thread counts.
 
 - ``python -m soilimpact.bench`` runs a reduced workload (500 balls, 200 steps) and prints
-  one JSON line with the documented keys (no speed is asserted).
+  one JSON line with the documented keys (no speed is asserted); ``benchmarks/run_w.py``
+  runs at reduced size and reports the two-thread ratio and its in-process split
+  (``Simulation.thread_timing``, whose bookkeeping is checked on its own).
 - Trajectories are bit-identical (np.array_equal) for 1, 2 and 3 threads, and equal to
   the plain reference loop (``engine.advance``) the fast kernels replace: on the workload
   law, and on a system with every branch of the law (bonds, dashpots, a moving disc and a
@@ -80,6 +82,29 @@ def test_bench_cli_prints_one_json_line(tmp_path):
     assert res["n_balls"] == n and res["steps"] == 200 and res["threads"] == 1
     assert res["wall_s"] > 0 and res["compile_s"] >= 0 and res["particle_steps_per_s"] > 0
     assert 0.0 <= res["mean_coordination"] < 13.0
+
+
+def test_run_w_reports_two_thread_ratio_and_its_split(tmp_path):
+    """benchmarks/run_w.py at reduced size (W1, 300 steps, no LAMMPS, no pair): the
+    2-thread ratio and the in-process split of the 2-thread runs, printed and in the JSON."""
+    if not os.path.exists(W1):
+        pytest.skip("the shared W1 packing is not beside the repository")
+    root = os.path.dirname(SRC)
+    js = tmp_path / "w.json"
+    out = subprocess.run([sys.executable, os.path.join(root, "benchmarks", "run_w.py"),
+                          "--only", "W1", "--reps", "1", "--w1-steps", "300", "--no-lammps",
+                          "--no-pair", "--json", str(js)],
+                         capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "2t/1t" in out.stdout
+    summary = json.loads(js.read_text())["summary"]
+    assert summary["W1_2t_over_1t"] > 0
+    split = summary["W1_2t_thread_timing"]
+    assert set(split) == {"serial_over_parallel_cycle", "ranges_over_serial_cycle",
+                          "slowest_over_mean_range", "cycle_over_slowest_range"}
+    if kn._X86:                                      # (a time-stamp counter to read)
+        assert all(v is not None and v > 0 for v in split.values())
+        assert "in process:" in out.stdout
 
 
 def test_workload_trajectory_is_bit_identical_for_1_2_3_threads_and_the_reference(tmp_path):
@@ -279,6 +304,34 @@ def test_threads_schedule_serial_windows_and_recuts_keep_the_bits(tmp_path):
             assert sim.n_serial_cycles > 0          # the first serial window, at least
         else:
             assert sim.n_serial_cycles == 0 and sim.n_rebalances == 0
+
+
+def test_thread_timing_accounts_for_every_threaded_cycle(tmp_path):
+    """Simulation.thread_timing: every cycle of the threaded calls is counted once, as
+    parallel or serial (the serial ones are n_serial_cycles), over several calls; its
+    ratios split the threads' gain on a cycle exactly (gain = T / (ranges' time x wait x
+    hand-over), T ranges in every parallel cycle). A one-thread run has none."""
+    path, n = _packing(tmp_path)
+    one = _workload_sim(path, n, 1)
+    one.cycle(50)
+    assert one.thread_timing()["parallel_cycles"] == 0
+    assert one.thread_timing()["serial_over_parallel_cycle"] is None
+    for threads in (2, 3):
+        sim = _workload_sim(path, n, threads)
+        sim.rebalance_every = 4
+        sim.cycle(70)
+        sim.cycle(60)
+        tt = sim.thread_timing()
+        assert tt["parallel_cycles"] + tt["serial_cycles"] == 130
+        assert tt["serial_cycles"] == sim.n_serial_cycles > 0
+        assert tt["parallel_cycles"] > 0
+        if kn._X86:                                 # (a time-stamp counter to read)
+            assert tt["slowest_over_mean_range"] >= 1.0
+            assert tt["cycle_over_slowest_range"] >= 1.0
+            assert tt["ranges_over_serial_cycle"] > 0.0
+            split = threads / (tt["ranges_over_serial_cycle"] * tt["slowest_over_mean_range"]
+                               * tt["cycle_over_slowest_range"])
+            assert split == pytest.approx(tt["serial_over_parallel_cycle"], rel=1e-9)
 
 
 def test_rebalance_moves_work_off_the_slow_range():

@@ -9,7 +9,10 @@ set-up: a short warm-up run on a copy of the model, excluded from ``wall_s``),
 ``contact/atom`` averaged), plus ``n_pairs`` (Verlet pairs), ``n_rebuilds``, ``setup_s``,
 ``numba_threads``, ``threading_layer``, and for threaded runs ``n_rebalances`` (re-cuts of
 the threads' ranges) and ``n_serial_cycles`` (cycles the threaded kernels ran on one thread
-because the threads measured slower, see ``dem/kernels.py``). ``--threads T`` runs the engine's
+because the threads measured slower, see ``dem/kernels.py``) and ``thread_timing``
+(``Simulation.thread_timing``: the threads' gain on a cycle and where the rest went, from
+the time-stamp counter of the parallel cycles and of the serial ones the schedule probes,
+in the same process). ``--threads T`` runs the engine's
 deterministic T-range decomposition (``Simulation(threads=T)``, numba threads), whose
 results are bit-identical to one thread's.
 
@@ -132,6 +135,7 @@ def run_benchmark(packing, steps, threads=1, box_m=0.02, n_max=None, warmup_step
         "packing": os.path.basename(str(packing)),
         "numba_threads": int(numba.get_num_threads()),
         "threading_layer": _threading_layer(threads),
+        "thread_timing": sim.thread_timing() if threads > 1 else None,
     }
 
 

@@ -171,7 +171,8 @@ class Simulation:
         # cycles between two re-cuts of the threads' ranges from their measured times
         # (0: the static cut of kernels.thread_bounds); the results do not depend on it
         self.rebalance_every = 32
-        self._sched = np.zeros(7)          # the kernels' parallel/serial schedule state
+        # the kernels' parallel/serial schedule state and their cycle times (thread_timing)
+        self._sched = np.zeros(kn.SCHED_SIZE)
         self.n_serial_cycles = 0           # cycles run serially by the threaded kernels
         self.lost_bonds = 0
         if threads is None:
@@ -483,6 +484,41 @@ class Simulation:
 
     def unbond_all(self):
         self.model.pair_bonded[:] = 0
+
+    def thread_timing(self):
+        """Where the threaded cycles' time went, summed over this simulation's calls so far
+        (the time-stamp counter the threads' schedule reads; on a machine without one the
+        ratios are None). The cycles of a parallel window and the serial windows it probes
+        ran in the same process, minutes apart at most, so their ratios are free of the
+        machine's drift that ratios between runs carry:
+
+        - ``parallel_cycles``, ``serial_cycles``: how many of each;
+        - ``serial_over_parallel_cycle``: a serial cycle's mean time over a parallel
+          one's, the threads' gain on a cycle;
+        - ``ranges_over_serial_cycle``: the ranges' summed time per parallel cycle over
+          a serial cycle: 1 if the T ranges together cost one serial cycle; above 1 by the
+          decomposition's own work (the cross pairs) and by the ranges running slower
+          side by side than one thread alone;
+        - ``slowest_over_mean_range``: the wait for the slowest range of each cycle;
+        - ``cycle_over_slowest_range``: the hand-over (the serial end of the cycle, the
+          threads meeting).
+
+        So serial_over_parallel_cycle = T / (ranges_over_serial_cycle *
+        slowest_over_mean_range * cycle_over_slowest_range), T the ranges per cycle.
+        """
+        s = self._sched
+        npar, tpar, tslow, tsum, nrange = s[kn.SCHED_PAR:kn.SCHED_PAR + 5]
+        nser, tser = s[kn.SCHED_SER:kn.SCHED_SER + 2]
+        out = {"parallel_cycles": int(npar), "serial_cycles": int(nser),
+               "serial_over_parallel_cycle": None, "ranges_over_serial_cycle": None,
+               "slowest_over_mean_range": None, "cycle_over_slowest_range": None}
+        if npar > 0 and tslow > 0 and tsum > 0:
+            out["slowest_over_mean_range"] = float((tslow / npar) / (tsum / nrange))
+            out["cycle_over_slowest_range"] = float(tpar / tslow)
+            if nser > 0 and tser > 0:
+                out["serial_over_parallel_cycle"] = float((tser / nser) / (tpar / npar))
+                out["ranges_over_serial_cycle"] = float((tsum / npar) / (tser / nser))
+        return out
 
     def contact_count(self):
         """Active ball-ball contacts (overlapping or bonded), per ball and in total."""

@@ -100,6 +100,14 @@ PROBE_SERIAL = 16       # parallel windows between two serial ones, doubled (up 
 PROBE_SERIAL_MAX = 1024 # PROBE_SERIAL_MAX) each time the serial one is slower
 MAX_SERIAL = 64
 SLOW_ABORT = 3          # parallel cycles slower than two serial ones that end a window
+# advance_parallel's ``sched`` (carried from call to call): the schedule in 0 - 6 (see
+# PROBE_SERIAL), then sums of the time-stamp counter over the calls, what
+# Simulation.thread_timing reports: the parallel cycles (count, cycle times, their slowest
+# ranges' times, their ranges' summed times, their ranges' count) and the serial ones
+# (count, cycle times)
+SCHED_PAR = 7
+SCHED_SER = 12
+SCHED_SIZE = 14
 
 NEED_NONE = 0
 NEED_REBUILD = 1        # some ball moved more than skin/2: full neighbour rebuild
@@ -169,7 +177,8 @@ def prefetch(typingctx, arr, row, col):
 def cycle_counter(typingctx):
     """The CPU's time-stamp counter (``llvm.readcyclecounter``: rdtsc on x86-64; 0 where
     the target has none: then the threads keep the static schedule). Used only to
-    schedule the threads, never in results."""
+    schedule the threads and to report where their time went (Simulation.thread_timing),
+    never in results."""
     def codegen(context, builder, signature, args):
         fnty = ir.FunctionType(ir.IntType(64), [])
         fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.readcyclecounter")
@@ -1592,9 +1601,16 @@ C_RANGES = 72           # claims of the ranges, of the cross groups, groups done
 
 
 @njit(cache=True, inline="always")
+def ctl_stats(nt):
+    """First of the four ``ctl`` slots where finish_cycle sums the window's parallel cycles
+    (count, their times, their slowest ranges' times, their ranges' summed times; ticks)."""
+    return C_RANGES + 24 * nt + 8
+
+
+@njit(cache=True, inline="always")
 def ctl_size(nt):
     """Length of the ``ctl`` array of nt ranges."""
-    return C_RANGES + 24 * nt + 8
+    return ctl_stats(nt) + 4
 
 
 @njit(cache=True, inline="always")
@@ -1731,6 +1747,16 @@ def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, c
         atomic_store(ctl, C_STOP, 1)
         return
     tstep[slot] = cycle_counter() - ctl[C_TSTART]
+    st = ctl_stats(nt)
+    slowest = 0
+    summed = 0
+    for t in range(nt):
+        slowest = max(slowest, tcyc[slot, t])
+        summed += tcyc[slot, t]
+    ctl[st] += 1
+    ctl[st + 1] += tstep[slot]
+    ctl[st + 2] += slowest
+    ctl[st + 3] += summed
     done = s + 1
     ctl[C_DONE] = done
     nslow = ctl[C_NSLOW]
@@ -1890,6 +1916,10 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                             wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf,
                             shearf, shear_limited, gravity, local_damping, dt, mof)
             nslow = ctl[C_NSLOW]
+            st = ctl_stats(nt)
+            for c in range(4):
+                sched[SCHED_PAR + c] += ctl[st + c]
+            sched[SCHED_PAR + 4] += nt * ctl[st]
             if ctl[C_ECODE] != 0:
                 unpack_balls(bs, pos, vel, angvel)
                 return ctl[C_DONE], NEED_NONE
@@ -1924,6 +1954,8 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                 unpack_balls(bs, pos, vel, angvel)
                 return s, NEED_NONE
             tstep[(s - wstart) % tstep.shape[0]] = cycle_counter() - c_start
+            sched[SCHED_SER] += 1
+            sched[SCHED_SER + 1] += tstep[(s - wstart) % tstep.shape[0]]
             done = s + 1
         s = done
         if need != NEED_NONE:
