@@ -144,7 +144,8 @@ class Simulation:
     threads, the ball ranges are re-cut from their measured times every ``rebalance_every``
     cycles (attribute, default 32; 0: static ranges, always parallel) and cycles run on one
     thread while the threads measure slower (``n_rebalances``, ``n_serial_cycles`` count
-    both); this changes no bit either.
+    both; ``thread_timing()`` says where the threads' time went); this changes no bit
+    either.
     Changes made to the model between calls (radii, masses, inertias, walls, bonds,
     velocities, parameters, added or removed balls) are picked up by the next call; balls
     moved by hand by more than half a skin need ``rebuild()``, as in the reference loop.
