@@ -334,6 +334,24 @@ def test_thread_timing_accounts_for_every_threaded_cycle(tmp_path):
             assert split == pytest.approx(tt["serial_over_parallel_cycle"], rel=1e-9)
 
 
+def test_progress_lines_of_a_threaded_run_say_what_the_threads_gain(tmp_path, caplog):
+    """Simulation.run's progress lines: step, rate and ETA always; with threads, also the
+    cycle gain and its split (thread_timing), once serial cycles have been probed."""
+    path, n = _packing(tmp_path)
+    for threads in (1, 2):
+        sim = _workload_sim(path, n, threads)
+        sim.rebalance_every = 4
+        caplog.clear()
+        with caplog.at_level("INFO", logger="soilimpact.dem"):
+            sim.run(120, check_every=40, progress=0.0, label="probe")
+        lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("probe:")]
+        assert len(lines) == 3 and all("ETA" in ln for ln in lines)
+        if threads == 1:
+            assert not any("cycle gain" in ln for ln in lines)
+        elif kn._X86:
+            assert "2 threads: cycle gain" in lines[-1] and "hand-over" in lines[-1]
+
+
 def test_rebalance_moves_work_off_the_slow_range():
     rng = np.random.default_rng(0)
     nb = 40 * kn.BALL_BLOCK + 17

@@ -409,7 +409,8 @@ class Simulation:
         """Cycle until ``stop(sim)`` is true (checked every ``check_every`` cycles) or
         ``max_steps`` cycles have run. Returns True when stopped by the condition.
 
-        progress: seconds between progress log lines (None: silent);
+        progress: seconds between progress log lines (None: silent; with threads, each
+        line also says what they gain, ``thread_timing``);
         checkpoint: (every_steps, callable(sim)) or None.
         """
         start_step = self.model.step
@@ -436,9 +437,17 @@ class Simulation:
                 last_log = now
                 rate = (self.model.step - start_step) / max(now - t0, 1e-9)
                 eta = (max_steps - (self.model.step - start_step)) / max(rate, 1e-9)
+                tt = self.thread_timing() if self.threads > 1 else None
+                threads = ("" if not tt or tt["serial_over_parallel_cycle"] is None else
+                           "; %d threads: cycle gain %.2f (ranges' time / serial cycle %.2f, "
+                           "wait %.3f, hand-over %.3f)" % (
+                               self.threads, tt["serial_over_parallel_cycle"],
+                               tt["ranges_over_serial_cycle"], tt["slowest_over_mean_range"],
+                               tt["cycle_over_slowest_range"]))
                 log.info("%s: step %d, t = %.6g s, dt = %.3g s, %.0f steps/s, "
-                         "%.3g particle-steps/s, ETA at most %.0f s", label, self.model.step,
-                         self.model.time_s, self.dt_s, rate, rate * self.model.n_balls, eta)
+                         "%.3g particle-steps/s, ETA at most %.0f s%s", label, self.model.step,
+                         self.model.time_s, self.dt_s, rate, rate * self.model.n_balls, eta,
+                         threads)
 
     # ---------------------------------------------------------------- measures
     def kinetic_energy(self):
