@@ -438,16 +438,16 @@ class Simulation:
                 rate = (self.model.step - start_step) / max(now - t0, 1e-9)
                 eta = (max_steps - (self.model.step - start_step)) / max(rate, 1e-9)
                 tt = self.thread_timing() if self.threads > 1 else None
-                threads = ("" if not tt or tt["serial_over_parallel_cycle"] is None else
-                           "; %d threads: cycle gain %.2f (ranges' time / serial cycle %.2f, "
-                           "wait %.3f, hand-over %.3f)" % (
-                               self.threads, tt["serial_over_parallel_cycle"],
-                               tt["ranges_over_serial_cycle"], tt["slowest_over_mean_range"],
-                               tt["cycle_over_slowest_range"]))
+                split = ("" if not tt or tt["serial_over_parallel_cycle"] is None else
+                         "; %d threads: cycle gain %.2f (ranges' time / serial cycle %.2f, "
+                         "wait %.3f, hand-over %.3f)" % (
+                             self.threads, tt["serial_over_parallel_cycle"],
+                             tt["ranges_over_serial_cycle"], tt["slowest_over_mean_range"],
+                             tt["cycle_over_slowest_range"]))
                 log.info("%s: step %d, t = %.6g s, dt = %.3g s, %.0f steps/s, "
                          "%.3g particle-steps/s, ETA at most %.0f s%s", label, self.model.step,
                          self.model.time_s, self.dt_s, rate, rate * self.model.n_balls, eta,
-                         threads)
+                         split)
 
     # ---------------------------------------------------------------- measures
     def kinetic_energy(self):
