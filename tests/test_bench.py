@@ -107,6 +107,79 @@ def test_run_w_reports_two_thread_ratio_and_its_split(tmp_path):
         assert "in process:" in out.stdout
 
 
+def test_corun_splits_the_two_thread_gain(tmp_path):
+    """benchmarks/corun.py at reduced size (500 balls, 20 cycles per stretch, 2 repetitions):
+    every ratio measured in each repetition, D / C from D and C, and the second process
+    gone afterwards."""
+    if not sys.platform.startswith("linux") or len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("corun.py needs Linux and two CPUs")
+    path, n = _packing(tmp_path)
+    root = os.path.dirname(SRC)
+    js = tmp_path / "c.json"
+    out = subprocess.run([sys.executable, os.path.join(root, "benchmarks", "corun.py"),
+                          "--packing", path, "--n-max", str(n), "--cycles", "20", "--reps",
+                          "2", "--json", str(js)], capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads(js.read_text())
+    runs = res["runs"]
+    assert set(runs) == {"two_processes", "two_simulations_two_threads",
+                         "one_simulation_two_threads", "one_simulation_two_pinned_threads",
+                         "d_over_c"}
+    assert all(len(v) == 2 and all(math.isfinite(x) and x > 0 for x in v) for v in runs.values())
+    for d, c, r in zip(runs["one_simulation_two_threads"], runs["two_simulations_two_threads"],
+                       runs["d_over_c"]):
+        assert r == pytest.approx(d / c)
+    assert "D / C" in out.stdout and "two processes" in out.stdout
+    left = subprocess.run(["pgrep", "-f", "soilimpact.bench --packing " + path],
+                          capture_output=True, text=True).stdout.split()
+    assert not left, "corun.py left its second process running"
+
+
+def test_kernels_release_the_gil_for_separate_simulations(tmp_path):
+    """While a kernel call runs on a Python thread, this thread keeps running Python (the
+    GIL is released: a kernel that held it would stop it for the whole call); and two
+    simulations stepped on two threads at once end as each does alone."""
+    import threading
+    import time
+    path, n = _packing(tmp_path, 300)
+    sim = _workload_sim(path, n, 1)
+    sim.sort_balls()
+    t0 = time.perf_counter()
+    sim.cycle(200)
+    per_cycle = (time.perf_counter() - t0) / 200
+    span = {}
+
+    def call():
+        a = time.perf_counter()
+        sim._advance(max(2000, int(0.5 / per_cycle)))        # one kernel call, ~0.5 s
+        span["call"] = (a, time.perf_counter())
+    stamps = []
+    th = threading.Thread(target=call)
+    th.start()
+    while th.is_alive():
+        stamps.append(time.perf_counter())
+    th.join()
+    a, b = span["call"]
+    inside = [a] + [t for t in stamps if a < t < b] + [b]
+    longest = max(y - x for x, y in zip(inside, inside[1:]))
+    assert longest < 0.5 * (b - a), (longest, b - a)
+
+    alone = [_workload_sim(path, n, 1) for _ in range(2)]
+    together = [_workload_sim(path, n, 1) for _ in range(2)]
+    for s in alone + together:
+        s.sort_balls()
+    alone[0].cycle(200)
+    alone[1].cycle(150)
+    th = [threading.Thread(target=s.cycle, args=(k,)) for s, k in zip(together, (200, 150))]
+    for t in th:
+        t.start()
+    for t in th:
+        t.join()
+    _assert_same(alone[0], together[0])
+    _assert_same(alone[1], together[1])
+    assert not np.array_equal(together[0].model.pos_m, together[1].model.pos_m)
+
+
 def test_workload_trajectory_is_bit_identical_for_1_2_3_threads_and_the_reference(tmp_path):
     path, n = _packing(tmp_path)
     runs = []

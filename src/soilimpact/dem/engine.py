@@ -145,7 +145,8 @@ class Simulation:
     cycles (attribute, default 32; 0: static ranges, always parallel) and cycles run on one
     thread while the threads measure slower (``n_rebalances``, ``n_serial_cycles`` count
     both; ``thread_timing()`` says where the threads' time went); this changes no bit
-    either.
+    either. The kernels release the GIL, so separate simulations can run side by side on
+    Python threads (one simulation is not to be called from two threads at once).
     Changes made to the model between calls (radii, masses, inertias, walls, bonds,
     velocities, parameters, added or removed balls) are picked up by the next call; balls
     moved by hand by more than half a skin need ``rebuild()``, as in the reference loop.

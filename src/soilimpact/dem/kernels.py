@@ -61,6 +61,10 @@ then over blocks in order. None of this depends on the thread count:
 
 So any thread count gives the same bits (tests/test_bench.py), and the same trajectory as
 the reference loop; only the energy sums are associated differently (per block).
+
+``advance_serial`` and ``advance_parallel`` release the GIL (``nogil``): separate
+simulations may run on separate Python threads (benchmarks/corun.py does, to tell what two
+threads of one process cost on a machine from what our ranges cost).
 """
 import math
 import platform
@@ -1512,7 +1516,7 @@ def strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout, wc_ball
 
 
 # ---------------------------------------------------------------- the cycles
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed, body, offset,
                    bpos, bvel, bquat, bangmom, bmass, binertia, wkind, wpoint, wdir, wradius,
                    wextent, wvel, wmass, wactive, wfric, wforce, wshear, pair_i, pair_j,
@@ -1841,7 +1845,7 @@ def window_parallel(nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgpt
                       shear_limited, gravity, local_damping, dt, mof)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, force, torque, fmag,
                      radius, mass, fixed, body, offset, bpos, bvel, bquat, bangmom, bmass,
                      binertia, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric,

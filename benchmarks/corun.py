@@ -1,0 +1,214 @@
+#!/usr/bin/env python3
+"""What two threads gain on a workload, against what two copies of it gain, in one process.
+
+    python benchmarks/corun.py [--packing W1] [--box-m 0.02] [--n-max N]
+                               [--cycles 600] [--reps 50] [--json out.json]
+
+Our two-thread gain on W1 moves between runs with the machine, and the ratio of a two-
+thread run to a one-thread run seconds later carries that drift. This script interleaves,
+in each repetition and within a second or two, five stretches of ``--cycles`` cycles of
+the workload (the linear spring-dashpot law of ``python -m soilimpact.bench``):
+
+  A  one simulation on one thread, pinned to the first CPU of this process's set;
+  B  the same, beside a second process running the workload on one thread pinned to the
+     second CPU (``python -m soilimpact.bench``; resumed with SIGCONT for the stretch,
+     stopped with SIGSTOP outside it): two copies that share nothing;
+  C  two separate simulations of the workload on two Python threads of this process
+     (the kernels release the GIL): two copies in one process, sharing no array;
+  D  one simulation on the engine's two threads (its ball ranges, one meeting per cycle);
+  E  as D, the main thread pinned to the first CPU and the other threads to the second.
+
+and prints the medians and quartiles over the repetitions of B = 2A/B (two processes,
+per one), C = 2A/C, D = A/D and E = A/E (each from stretches run seconds apart), and of D/C
+(what the ranges and their meeting cost beyond running two copies in one process at
+once). Linux only (CPU affinity, /proc); needs two CPUs in the process's affinity set.
+"""
+import argparse
+import ctypes
+import json
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import threading
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")    # (as run_w.py's processes)
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+BENCH = os.environ.get("SOILIMPACT_BENCH_DIR", os.path.join(ROOT, "..", "shared", "bench"))
+SRC = os.path.join(ROOT, "src")
+if SRC not in sys.path:
+    sys.path.insert(0, SRC)
+
+MEASURES = [("two_processes", "B two processes, one thread each / one"),
+            ("two_simulations_two_threads", "C two simulations on two threads / one"),
+            ("one_simulation_two_threads", "D one simulation on two threads / one"),
+            ("one_simulation_two_pinned_threads", "E as D, threads pinned / one"),
+            ("d_over_c", "D / C")]
+
+
+def _cpu_seconds(pid):
+    """User + system CPU seconds of a process so far (from /proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _second_process(packing, box_m, n_max, cpu):
+    """The workload on one thread in a process of its own pinned to cpu, started and
+    running (past its compilation), then stopped; it dies with this process."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = SRC + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    cmd = [sys.executable, "-m", "soilimpact.bench", "--packing", packing, "--steps",
+           str(10 ** 9), "--threads", "1", "--box-m", str(box_m)]
+    if n_max:
+        cmd += ["--n-max", str(n_max)]
+    libc = ctypes.CDLL(None, use_errno=True)
+
+    def pre():
+        os.sched_setaffinity(0, {cpu})
+        libc.prctl(1, signal.SIGKILL)                  # PR_SET_PDEATHSIG: no orphan left
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            preexec_fn=pre)
+    # running once its CPU time grows at about one CPU: its import and compilation
+    # (cached) are over and it steps
+    t_end = time.monotonic() + 600.0
+    last = _cpu_seconds(proc.pid)
+    while True:
+        time.sleep(0.5)
+        if proc.poll() is not None:
+            raise SystemExit("corun.py: the second process ended early: "
+                             + proc.stderr.read().decode(errors="replace")[-2000:])
+        now = _cpu_seconds(proc.pid)
+        if now > 2.0 and now - last > 0.4:
+            break
+        last = now
+        if time.monotonic() > t_end:
+            proc.kill()
+            raise SystemExit("corun.py: the second process did not start stepping in 600 s")
+    proc.send_signal(signal.SIGSTOP)
+    return proc
+
+
+def _quartiles(v):
+    if len(v) < 2:
+        return v[0], v[0], v[0]
+    q = statistics.quantiles(v, n=4)
+    return q[0], statistics.median(v), q[2]
+
+
+def corun(packing, box_m=0.02, n_max=None, cycles=600, reps=50, out=print):
+    """The five stretches, reps times; returns {measure: [value per repetition]}."""
+    from soilimpact import bench
+    import numba
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        raise SystemExit(f"corun.py: needs two CPUs in this process's affinity set, has {cpus}")
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        raise SystemExit("corun.py: numba has fewer than two threads (NUMBA_NUM_THREADS)")
+    cpu_a, cpu_b = cpus[0], cpus[1]
+    pos, rad = bench.load_packing(packing, n_max)
+    sims = []
+    for _ in range(2):
+        sim = bench.workload_simulation(bench.workload_model(pos, rad, box_m), 1)
+        sim.sort_balls()
+        sim.cycle(20)                                  # (compiled, lists built)
+        sims.append(sim)
+    numba.set_num_threads(2)
+    sims[0].threads = 2
+    sims[0].cycle(20)                                  # (the threads' kernels, their pool)
+    sims[0].threads = 1
+    main_tid = threading.get_native_id()
+    all_cpus = set(cpus)
+    hog = _second_process(packing, box_m, n_max, cpu_b)
+
+    def timed(f):
+        t0 = time.perf_counter()
+        f()
+        return time.perf_counter() - t0
+
+    def two_simulations():
+        th = [threading.Thread(target=s.cycle, args=(cycles,)) for s in sims]
+        for t in th:
+            t.start()
+        for t in th:
+            t.join()
+
+    def pin(tid, cpuset):
+        try:
+            os.sched_setaffinity(tid, cpuset)
+        except ProcessLookupError:                     # (a thread that just ended)
+            pass
+
+    def two_threads(pinned):
+        sims[0].threads = 2
+        try:
+            if pinned:
+                os.sched_setaffinity(main_tid, {cpu_a})
+                for tid in os.listdir("/proc/self/task"):
+                    if int(tid) != main_tid:
+                        pin(int(tid), {cpu_b})
+            return timed(lambda: sims[0].cycle(cycles))
+        finally:
+            sims[0].threads = 1
+            for tid in os.listdir("/proc/self/task"):
+                pin(int(tid), all_cpus)
+
+    res = {k: [] for k, _ in MEASURES}
+    try:
+        for r in range(reps):
+            os.sched_setaffinity(main_tid, {cpu_a})
+            a = timed(lambda: sims[0].cycle(cycles))
+            hog.send_signal(signal.SIGCONT)
+            time.sleep(0.03)
+            b = timed(lambda: sims[0].cycle(cycles))
+            hog.send_signal(signal.SIGSTOP)
+            os.sched_setaffinity(main_tid, all_cpus)
+            c = timed(two_simulations)
+            d = two_threads(False)
+            e = two_threads(True)
+            for k, v in zip(res, (2 * a / b, 2 * a / c, a / d, a / e, (a / d) / (2 * a / c))):
+                res[k].append(v)
+            if out and (r + 1) % 10 == 0:
+                out(f"  {r + 1} repetitions: D {statistics.median(res['one_simulation_two_threads']):.3f}, "
+                    f"C {statistics.median(res['two_simulations_two_threads']):.3f}, "
+                    f"B {statistics.median(res['two_processes']):.3f}")
+    finally:
+        hog.kill()
+        hog.wait()
+    return res
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--packing", default=os.path.join(BENCH, "w1_packing.txt"),
+                    help="x y z r table (metres); default W1 of the shared bench folder")
+    ap.add_argument("--box-m", type=float, default=0.02, help="side of the square box (m)")
+    ap.add_argument("--n-max", type=int, default=None, help="use only the first N balls")
+    ap.add_argument("--cycles", type=int, default=600, help="cycles per stretch")
+    ap.add_argument("--reps", type=int, default=50)
+    ap.add_argument("--json", default=None, help="write the ratios and their medians here")
+    a = ap.parse_args(argv)
+    if not os.path.isfile(a.packing):
+        raise SystemExit(f"corun.py: --packing: no file {a.packing}")
+    if a.cycles < 1 or a.reps < 1:
+        raise SystemExit("corun.py: --cycles and --reps must be at least 1")
+    res = corun(a.packing, a.box_m, a.n_max, a.cycles, a.reps)
+    summary = {}
+    print(f"{os.path.basename(a.packing)}, {a.reps} repetitions of {a.cycles} cycles per stretch:")
+    for key, label in MEASURES:
+        q1, med, q3 = _quartiles(res[key])
+        summary[key] = {"median": med, "q1": q1, "q3": q3}
+        print(f"{label:42s} median {med:.3f} (quartiles {q1:.3f} - {q3:.3f})")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"packing": os.path.basename(a.packing), "n_max": a.n_max,
+                       "cycles": a.cycles, "reps": a.reps, "runs": res,
+                       "summary": summary}, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
