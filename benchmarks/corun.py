@@ -11,8 +11,8 @@ the workload (the linear spring-dashpot law of ``python -m soilimpact.bench``):
 
   A  one simulation on one thread, pinned to the first CPU of this process's set;
   B  the same, beside a second process running the workload on one thread pinned to the
-     second CPU (``python -m soilimpact.bench``; resumed with SIGCONT for the stretch,
-     stopped with SIGSTOP outside it): two copies that share nothing;
+     second CPU (this script with ``--second-process``; resumed with SIGCONT for the
+     stretch, stopped with SIGSTOP outside it): two copies that share nothing;
   C  two separate simulations of the workload on two Python threads of this process
      (the kernels release the GIL): two copies in one process, sharing no array;
   D  one simulation on the engine's two threads (its ball ranges, one meeting per cycle);
@@ -27,6 +27,7 @@ import argparse
 import ctypes
 import json
 import os
+import select
 import signal
 import statistics
 import subprocess
@@ -50,20 +51,26 @@ MEASURES = [("two_processes", "B two processes, one thread each / one"),
             ("d_over_c", "D / C")]
 
 
-def _cpu_seconds(pid):
-    """User + system CPU seconds of a process so far (from /proc)."""
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+def _step_forever(packing, box_m, n_max):
+    """The second process's work (``--second-process``): the workload on one thread, after
+    its warm-up (compilation) says so on stdout, then cycles until killed."""
+    from soilimpact import bench
+    pos, rad = bench.load_packing(packing, n_max)
+    sim = bench.workload_simulation(bench.workload_model(pos, rad, box_m), 1)
+    sim.sort_balls()
+    sim.cycle(20)
+    print("stepping", flush=True)
+    while True:
+        sim.cycle(1000)
 
 
 def _second_process(packing, box_m, n_max, cpu):
     """The workload on one thread in a process of its own pinned to cpu, started and
-    running (past its compilation), then stopped; it dies with this process."""
+    stepping (past its compilation), then stopped; it dies with this process."""
     env = dict(os.environ)
     env["PYTHONPATH"] = SRC + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    cmd = [sys.executable, "-m", "soilimpact.bench", "--packing", packing, "--steps",
-           str(10 ** 9), "--threads", "1", "--box-m", str(box_m)]
+    cmd = [sys.executable, os.path.abspath(__file__), "--second-process", "--packing", packing,
+           "--box-m", str(box_m)]
     if n_max:
         cmd += ["--n-max", str(n_max)]
     libc = ctypes.CDLL(None, use_errno=True)
@@ -71,24 +78,15 @@ def _second_process(packing, box_m, n_max, cpu):
     def pre():
         os.sched_setaffinity(0, {cpu})
         libc.prctl(1, signal.SIGKILL)                  # PR_SET_PDEATHSIG: no orphan left
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            preexec_fn=pre)
-    # running once its CPU time grows at about one CPU: its import and compilation
-    # (cached) are over and it steps
-    t_end = time.monotonic() + 600.0
-    last = _cpu_seconds(proc.pid)
-    while True:
-        time.sleep(0.5)
-        if proc.poll() is not None:
-            raise SystemExit("corun.py: the second process ended early: "
-                             + proc.stderr.read().decode(errors="replace")[-2000:])
-        now = _cpu_seconds(proc.pid)
-        if now > 2.0 and now - last > 0.4:
-            break
-        last = now
-        if time.monotonic() > t_end:
-            proc.kill()
-            raise SystemExit("corun.py: the second process did not start stepping in 600 s")
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=pre, text=True)
+    ready, _, _ = select.select([proc.stdout], [], [], 600.0)
+    line = proc.stdout.readline() if ready else ""
+    if line.strip() != "stepping":
+        proc.kill()
+        err = proc.communicate()[1]
+        raise SystemExit("corun.py: the second process did not start stepping "
+                         f"(in 600 s): {err[-2000:]}")
     proc.send_signal(signal.SIGSTOP)
     return proc
 
@@ -191,9 +189,12 @@ def main(argv=None):
     ap.add_argument("--cycles", type=int, default=600, help="cycles per stretch")
     ap.add_argument("--reps", type=int, default=50)
     ap.add_argument("--json", default=None, help="write the ratios and their medians here")
+    ap.add_argument("--second-process", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if not os.path.isfile(a.packing):
         raise SystemExit(f"corun.py: --packing: no file {a.packing}")
+    if a.second_process:
+        _step_forever(a.packing, a.box_m, a.n_max)
     if a.cycles < 1 or a.reps < 1:
         raise SystemExit("corun.py: --cycles and --reps must be at least 1")
     res = corun(a.packing, a.box_m, a.n_max, a.cycles, a.reps)

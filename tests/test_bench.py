@@ -130,7 +130,7 @@ def test_corun_splits_the_two_thread_gain(tmp_path):
                        runs["d_over_c"]):
         assert r == pytest.approx(d / c)
     assert "D / C" in out.stdout and "two processes" in out.stdout
-    left = subprocess.run(["pgrep", "-f", "soilimpact.bench --packing " + path],
+    left = subprocess.run(["pgrep", "-f", "corun.py --second-process --packing " + path],
                           capture_output=True, text=True).stdout.split()
     assert not left, "corun.py left its second process running"
 
@@ -144,24 +144,28 @@ def test_kernels_release_the_gil_for_separate_simulations(tmp_path):
     path, n = _packing(tmp_path, 300)
     sim = _workload_sim(path, n, 1)
     sim.sort_balls()
-    t0 = time.perf_counter()
-    sim.cycle(200)
-    per_cycle = (time.perf_counter() - t0) / 200
-    span = {}
+    sim.cycle(20)                                 # (compiled)
+    span = []
 
-    def call():
+    def call():                                   # one kernel call (to a rebuild at most)
         a = time.perf_counter()
-        sim._advance(max(2000, int(0.5 / per_cycle)))        # one kernel call, ~0.5 s
-        span["call"] = (a, time.perf_counter())
-    stamps = []
+        sim._advance(100000)
+        span.extend((a, time.perf_counter()))
+    pauses = []                                   # this thread's pauses over 1 ms
     th = threading.Thread(target=call)
-    th.start()
-    while th.is_alive():
-        stamps.append(time.perf_counter())
+    last = time.perf_counter()
+    th.start()                                    # (may not return before the call ends)
+    while True:
+        now = time.perf_counter()
+        if now - last > 1e-3:
+            pauses.append((last, now))
+        last = now
+        if not th.is_alive():
+            break
     th.join()
-    a, b = span["call"]
-    inside = [a] + [t for t in stamps if a < t < b] + [b]
-    longest = max(y - x for x, y in zip(inside, inside[1:]))
+    a, b = span
+    assert b - a > 0.02                           # (long enough to tell)
+    longest = max([min(y, b) - max(x, a) for x, y in pauses] + [0.0])   # within the call
     assert longest < 0.5 * (b - a), (longest, b - a)
 
     alone = [_workload_sim(path, n, 1) for _ in range(2)]
