@@ -6,22 +6,28 @@
 
 Our two-thread gain on W1 moves between runs with the machine, and the ratio of a two-
 thread run to a one-thread run seconds later carries that drift. This script interleaves,
-in each repetition and within a second or two, five stretches of ``--cycles`` cycles of
+in each repetition and within a few seconds, seven stretches of ``--cycles`` cycles of
 the workload (the linear spring-dashpot law of ``python -m soilimpact.bench``):
 
   A  one simulation on one thread, pinned to the first CPU of this process's set;
-  B  the same, beside a second process running the workload on one thread pinned to the
-     second CPU (this script with ``--second-process``; resumed with SIGCONT for the
-     stretch, stopped with SIGSTOP outside it): two copies that share nothing;
+  A' the same, pinned to the second CPU (the two vCPUs of a guest need not run at the
+     same speed, and a two-thread cycle lasts as long as its slower range);
+  B  the same simulation on the first CPU beside a second process running the workload on
+     one thread on the second CPU (this script with ``--second-process``; resumed with
+     SIGCONT for the stretch, stopped with SIGSTOP outside it), then B' the mirror image
+     (our simulation on the second CPU, the second process moved to the first): two
+     copies that share nothing, each CPU's speed measured by the same simulation;
   C  two separate simulations of the workload on two Python threads of this process
      (the kernels release the GIL): two copies in one process, sharing no array;
   D  one simulation on the engine's two threads (its ball ranges, one meeting per cycle);
   E  as D, the main thread pinned to the first CPU and the other threads to the second.
 
-and prints the medians and quartiles over the repetitions of B = 2A/B (two processes,
-per one), C = 2A/C, D = A/D and E = A/E (each from stretches run seconds apart), and of D/C
-(what the ranges and their meeting cost beyond running two copies in one process at
-once). Linux only (CPU affinity, /proc); needs two CPUs in the process's affinity set.
+and prints the medians and quartiles over the repetitions of A/A' (the second CPU's speed
+alone, per the first's), B = A/B + A/B' (two processes' summed speed, per one process
+alone on the first CPU), C = 2A/C, D = A/D and E = A/E (each from stretches run seconds
+apart), D/C (what the ranges and their meeting cost beyond running two copies in one
+process at once) and D/B (what our two threads get of two processes' speed). Linux only
+(CPU affinity, /proc); needs two CPUs in the process's affinity set.
 """
 import argparse
 import ctypes
@@ -44,11 +50,13 @@ SRC = os.path.join(ROOT, "src")
 if SRC not in sys.path:
     sys.path.insert(0, SRC)
 
-MEASURES = [("two_processes", "B two processes, one thread each / one"),
+MEASURES = [("second_cpu_alone", "A' one thread on the second CPU / first"),
+            ("two_processes", "B two processes, summed / one"),
             ("two_simulations_two_threads", "C two simulations on two threads / one"),
             ("one_simulation_two_threads", "D one simulation on two threads / one"),
             ("one_simulation_two_pinned_threads", "E as D, threads pinned / one"),
-            ("d_over_c", "D / C")]
+            ("d_over_c", "D / C"),
+            ("d_over_b", "D / B")]
 
 
 def _step_forever(packing, box_m, n_max):
@@ -65,8 +73,9 @@ def _step_forever(packing, box_m, n_max):
 
 
 def _second_process(packing, box_m, n_max, cpu):
-    """The workload on one thread in a process of its own pinned to cpu, started and
-    stepping (past its compilation), then stopped; it dies with this process."""
+    """The workload on one thread in a process of its own pinned to cpu (corun moves it to
+    the other CPU for B'), started and stepping (past its compilation), then stopped; it
+    dies with this process."""
     env = dict(os.environ)
     env["PYTHONPATH"] = SRC + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     cmd = [sys.executable, os.path.abspath(__file__), "--second-process", "--packing", packing,
@@ -160,20 +169,29 @@ def corun(packing, box_m=0.02, n_max=None, cycles=600, reps=50, out=print):
         for r in range(reps):
             os.sched_setaffinity(main_tid, {cpu_a})
             a = timed(lambda: sims[0].cycle(cycles))
-            hog.send_signal(signal.SIGCONT)
-            time.sleep(0.03)
-            b = timed(lambda: sims[0].cycle(cycles))
-            hog.send_signal(signal.SIGSTOP)
+            os.sched_setaffinity(main_tid, {cpu_b})
+            a2 = timed(lambda: sims[0].cycle(cycles))
+            beside = []
+            for mine, other in ((cpu_a, cpu_b), (cpu_b, cpu_a)):
+                os.sched_setaffinity(main_tid, {mine})
+                os.sched_setaffinity(hog.pid, {other})
+                hog.send_signal(signal.SIGCONT)
+                time.sleep(0.03)
+                beside.append(timed(lambda: sims[0].cycle(cycles)))
+                hog.send_signal(signal.SIGSTOP)
             os.sched_setaffinity(main_tid, all_cpus)
             c = timed(two_simulations)
             d = two_threads(False)
             e = two_threads(True)
-            for k, v in zip(res, (2 * a / b, 2 * a / c, a / d, a / e, (a / d) / (2 * a / c))):
+            b = a / beside[0] + a / beside[1]
+            for k, v in zip(res, (a / a2, b, 2 * a / c, a / d, a / e, (a / d) / (2 * a / c),
+                                  (a / d) / b)):
                 res[k].append(v)
             if out and (r + 1) % 10 == 0:
                 out(f"  {r + 1} repetitions: D {statistics.median(res['one_simulation_two_threads']):.3f}, "
                     f"C {statistics.median(res['two_simulations_two_threads']):.3f}, "
-                    f"B {statistics.median(res['two_processes']):.3f}")
+                    f"B {statistics.median(res['two_processes']):.3f}, "
+                    f"A' {statistics.median(res['second_cpu_alone']):.3f}")
     finally:
         hog.kill()
         hog.wait()

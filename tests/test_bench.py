@@ -109,8 +109,8 @@ def test_run_w_reports_two_thread_ratio_and_its_split(tmp_path):
 
 def test_corun_splits_the_two_thread_gain(tmp_path):
     """benchmarks/corun.py at reduced size (500 balls, 20 cycles per stretch, 2 repetitions):
-    every ratio measured in each repetition, D / C from D and C, and the second process
-    gone afterwards."""
+    every ratio measured in each repetition, D / C and D / B from their parts, and the
+    second process gone afterwards."""
     if not sys.platform.startswith("linux") or len(os.sched_getaffinity(0)) < 2:
         pytest.skip("corun.py needs Linux and two CPUs")
     path, n = _packing(tmp_path)
@@ -122,14 +122,17 @@ def test_corun_splits_the_two_thread_gain(tmp_path):
     assert out.returncode == 0, out.stderr[-2000:]
     res = json.loads(js.read_text())
     runs = res["runs"]
-    assert set(runs) == {"two_processes", "two_simulations_two_threads",
+    assert set(runs) == {"second_cpu_alone", "two_processes", "two_simulations_two_threads",
                          "one_simulation_two_threads", "one_simulation_two_pinned_threads",
-                         "d_over_c"}
+                         "d_over_c", "d_over_b"}
     assert all(len(v) == 2 and all(math.isfinite(x) and x > 0 for x in v) for v in runs.values())
     for d, c, r in zip(runs["one_simulation_two_threads"], runs["two_simulations_two_threads"],
                        runs["d_over_c"]):
         assert r == pytest.approx(d / c)
-    assert "D / C" in out.stdout and "two processes" in out.stdout
+    for d, b, r in zip(runs["one_simulation_two_threads"], runs["two_processes"],
+                       runs["d_over_b"]):
+        assert r == pytest.approx(d / b)
+    assert "D / C" in out.stdout and "two processes" in out.stdout and "second CPU" in out.stdout
     left = subprocess.run(["pgrep", "-f", "corun.py --second-process --packing " + path],
                           capture_output=True, text=True).stdout.split()
     assert not left, "corun.py left its second process running"
