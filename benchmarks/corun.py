@@ -108,7 +108,7 @@ def _quartiles(v):
 
 
 def corun(packing, box_m=0.02, n_max=None, cycles=600, reps=50, out=print):
-    """The five stretches, reps times; returns {measure: [value per repetition]}."""
+    """The seven stretches, reps times; returns {measure: [value per repetition]}."""
     from soilimpact import bench
     import numba
     cpus = sorted(os.sched_getaffinity(0))
@@ -183,10 +183,16 @@ def corun(packing, box_m=0.02, n_max=None, cycles=600, reps=50, out=print):
             c = timed(two_simulations)
             d = two_threads(False)
             e = two_threads(True)
-            b = a / beside[0] + a / beside[1]
-            for k, v in zip(res, (a / a2, b, 2 * a / c, a / d, a / e, (a / d) / (2 * a / c),
-                                  (a / d) / b)):
-                res[k].append(v)
+            ratio = {"second_cpu_alone": a / a2,
+                     "two_processes": a / beside[0] + a / beside[1],
+                     "two_simulations_two_threads": 2 * a / c,
+                     "one_simulation_two_threads": a / d,
+                     "one_simulation_two_pinned_threads": a / e}
+            ours = ratio["one_simulation_two_threads"]
+            ratio["d_over_c"] = ours / ratio["two_simulations_two_threads"]
+            ratio["d_over_b"] = ours / ratio["two_processes"]
+            for k in res:
+                res[k].append(ratio[k])
             if out and (r + 1) % 10 == 0:
                 out(f"  {r + 1} repetitions: D {statistics.median(res['one_simulation_two_threads']):.3f}, "
                     f"C {statistics.median(res['two_simulations_two_threads']):.3f}, "
