@@ -3,9 +3,11 @@
 
 Usage: python tools/snapshot_results.py [OUTDIR=results] [DEST=docs/results] [CONFIG=config/config.yaml] [CORES=2]
 
-Writes DEST/README.md listing the code version recorded by every job, the configuration
-(DEST/config.yaml, the study's provenance) and each stage's wall time, so a reader sees the
-outcome of a full-scale run without running anything.
+Run it after `snakemake` (rule all) and, for their tables, `snakemake sensitivity inverse`.
+
+Writes DEST/README.md listing the command, the code version recorded by every job, the
+packing's and each impact's wall time and steps (the configuration and package versions
+are in DEST/provenance.txt), so a reader sees the outcome of a run without running anything.
 """
 import json
 import shutil
@@ -40,8 +42,15 @@ for m in sorted(out.glob("impact/v*/metrics.json"), key=lambda p: float(p.parent
     rows.append(f"| {d['v0_m_s']:g} | {d['wall_s']:.0f} | {d['steps']} | {d.get('stop_reason')} |")
 cfg_text = (out / "provenance.txt").read_text() if (out / "provenance.txt").is_file() else ""
 title = "full-scale" if config_name == "config/config.yaml" else f"`{config_name}`"
+# the sensitivity and inverse-sweep tables come from targets of their own, not `rule all`
+extra = [t for t, rel in (("sensitivity", "tables/sensitivity.md"),
+                          ("inverse", "tables/inverse_sweep.md")) if (out / rel).is_file()]
+cmd = f"snakemake --cores {cores}" + ("" if config_name == "config/config.yaml"
+                                       else f" --configfile {config_name}")
+made_by = f"`{cmd}`" + (f" and `{cmd.replace('snakemake', 'snakemake ' + ' '.join(extra), 1)}`"
+                         if extra else "")
 lines = [f"# Results of a {title} run", "",
-         f"Produced by `snakemake --cores {cores}` with `{config_name}` (outdir `{out}`); "
+         f"Produced by {made_by} (outdir `{out}`); "
          f"copied here by `tools/snapshot_results.py`.", "",
          f"- code versions recorded by the jobs: {', '.join(sorted(v for v in versions if v))}",
          f"- packing: {qa['n_balls']} balls, height {qa['height_mm']:.2f} mm, mass "
