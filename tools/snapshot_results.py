@@ -40,15 +40,13 @@ for m in sorted(out.glob("impact/v*/metrics.json"), key=lambda p: float(p.parent
     shutil.copy2(m, dest / f"metrics_{m.parent.name}.json")
     versions.add(d.get("code_version"))
     rows.append(f"| {d['v0_m_s']:g} | {d['wall_s']:.0f} | {d['steps']} | {d.get('stop_reason')} |")
-cfg_text = (out / "provenance.txt").read_text() if (out / "provenance.txt").is_file() else ""
 title = "full-scale" if config_name == "config/config.yaml" else f"`{config_name}`"
 # the sensitivity and inverse-sweep tables come from targets of their own, not `rule all`
 extra = [t for t, rel in (("sensitivity", "tables/sensitivity.md"),
                           ("inverse", "tables/inverse_sweep.md")) if (out / rel).is_file()]
-cmd = f"snakemake --cores {cores}" + ("" if config_name == "config/config.yaml"
-                                       else f" --configfile {config_name}")
-made_by = f"`{cmd}`" + (f" and `{cmd.replace('snakemake', 'snakemake ' + ' '.join(extra), 1)}`"
-                         if extra else "")
+opts = f"--cores {cores}" + ("" if config_name == "config/config.yaml"
+                              else f" --configfile {config_name}")
+made_by = f"`snakemake {opts}`" + (f" and `snakemake {' '.join(extra)} {opts}`" if extra else "")
 lines = [f"# Results of a {title} run", "",
          f"Produced by {made_by} (outdir `{out}`); "
          f"copied here by `tools/snapshot_results.py`.", "",
