@@ -45,10 +45,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")    # (as run_w.py's processes
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-BENCH = os.environ.get("SOILIMPACT_BENCH_DIR", os.path.join(ROOT, "..", "shared", "bench"))
 SRC = os.path.join(ROOT, "src")
 if SRC not in sys.path:
     sys.path.insert(0, SRC)
+from soilimpact.bench import workload_dir  # noqa: E402  (no numba at import)
+
+BENCH = workload_dir()      # benchmarks/workloads/, or $SOILIMPACT_BENCH_DIR
 
 MEASURES = [("second_cpu_alone", "A' one thread on the second CPU / first"),
             ("two_processes", "B two processes, summed / one"),
@@ -207,7 +209,7 @@ def corun(packing, box_m=0.02, n_max=None, cycles=600, reps=50, out=print):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--packing", default=os.path.join(BENCH, "w1_packing.txt"),
-                    help="x y z r table (metres); default W1 of the shared bench folder")
+                    help="x y z r table (metres); default W1 of benchmarks/workloads/")
     ap.add_argument("--box-m", type=float, default=0.02, help="side of the square box (m)")
     ap.add_argument("--n-max", type=int, default=None, help="use only the first N balls")
     ap.add_argument("--cycles", type=int, default=600, help="cycles per stretch")

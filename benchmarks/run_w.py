@@ -4,8 +4,8 @@
     python benchmarks/run_w.py [--reps 3] [--w1-steps 20000] [--w2-steps 5000]
                                [--threads 1,2] [--only W1] [--json out.json]
 
-``--reps`` times, each repetition running every workload (see shared/bench/README.md
-beside the repository) in turn, so that all codes and both workloads see the same machine
+``--reps`` times, each repetition running every workload (benchmarks/workloads/, defined
+in its README.md; ``SOILIMPACT_BENCH_DIR`` names another folder with the same files) in turn, so that all codes and both workloads see the same machine
 noise: our engine (``python -m soilimpact.bench``, one thread, then each further thread
 count), two one-thread runs of ours at the same time (the most two threads could gain
 on the machine at that moment; ``--no-pair`` skips them, ``--pair W1`` limits them to
@@ -29,11 +29,11 @@ import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-BENCH = os.environ.get("SOILIMPACT_BENCH_DIR", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "bench"))
-WORKLOADS = {
-    "W1": {"packing": "w1_packing.txt", "box_m": 0.02, "steps": 20000},
-    "W2": {"packing": "w2_packing.txt", "box_m": 0.06, "steps": 5000},
-}
+if os.path.join(ROOT, "src") not in sys.path:
+    sys.path.insert(0, os.path.join(ROOT, "src"))
+from soilimpact.bench import WORKLOADS, workload_dir  # noqa: E402  (no numba at import)
+
+BENCH = workload_dir()      # benchmarks/workloads/, or $SOILIMPACT_BENCH_DIR
 
 
 def _ours_cmd(packing, box_m, steps, threads):

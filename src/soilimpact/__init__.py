@@ -1,6 +1,6 @@
 """soilimpact: a soil column under impact, Duncan-Chang theory against DEM.
 
-The study is described in STUDY.md (shared) and README.md. Everything internal is SI;
+The study is defined in docs/study.md and described in README.md. Everything internal is SI;
 config keys carry their unit in their name and are converted once (`config.si`).
 """
 

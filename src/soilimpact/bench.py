@@ -1,6 +1,15 @@
-"""Benchmark workloads W1/W2 (``shared/bench/README.md`` beside the repository) on our DEM engine.
+"""Benchmark workloads W1/W2 (``benchmarks/workloads/README.md``) on our DEM engine.
 
-    python -m soilimpact.bench --packing w1_packing.txt --steps 20000 --threads 1 [--box-m 0.02]
+    python -m soilimpact.bench --workload W1 [--threads 1] [--steps 20000]
+    python -m soilimpact.bench --packing PACKING.txt --steps 20000 --threads 1 [--box-m 0.02]
+
+``--workload W1`` (or ``W2``) reads the workload's packing from the repository's
+``benchmarks/workloads/`` and takes its box and step count (``WORKLOADS``); ``--steps`` and
+``--box-m`` still override them. The folder is found from this file's place in the source
+tree (``src/soilimpact/`` -> ``../../benchmarks/workloads``), which is where the editable
+install of ``environment.txt`` leaves it; ``SOILIMPACT_BENCH_DIR`` names another folder
+holding the same files, and ``--packing`` any ``x y z r`` table (an installed copy of the
+package without the repository has no workloads of its own: name the file).
 
 Prints ONE JSON line: ``particle_steps_per_s`` (= n_balls * steps / wall_s), ``n_balls``,
 ``steps``, ``threads``, ``wall_s`` (the timed loop only), ``compile_s`` (numba compilation and
@@ -64,6 +73,36 @@ FRIC = 0.5
 DENSITY_KG_M3 = 2571.0
 DT_S = 1e-6
 SKIN_M = 2e-4
+
+# The workloads of benchmarks/workloads/README.md: packing file, box side, timed steps.
+WORKLOADS = {
+    "W1": {"packing": "w1_packing.txt", "box_m": 0.02, "steps": 20000},
+    "W2": {"packing": "w2_packing.txt", "box_m": 0.06, "steps": 5000},
+}
+WORKLOAD_DIR_ENV = "SOILIMPACT_BENCH_DIR"
+
+
+def workload_dir():
+    """The folder of the workload files: ``$SOILIMPACT_BENCH_DIR`` if set, else the
+    repository's ``benchmarks/workloads/`` (two levels above this package's folder)."""
+    env = os.environ.get(WORKLOAD_DIR_ENV)
+    if env:
+        return os.path.abspath(env)
+    here = os.path.dirname(os.path.abspath(__file__))
+    return os.path.normpath(os.path.join(here, "..", "..", "benchmarks", "workloads"))
+
+
+def workload_path(name):
+    """Path of workload ``name``'s packing (``W1`` or ``W2``); FileNotFoundError, naming the
+    folder looked in, when it is not there."""
+    if name not in WORKLOADS:
+        raise KeyError(f"unknown workload {name!r} (known: {', '.join(sorted(WORKLOADS))})")
+    path = os.path.join(workload_dir(), WORKLOADS[name]["packing"])
+    if not os.path.isfile(path):
+        raise FileNotFoundError(
+            f"workload {name}: no file {path} (the repository's benchmarks/workloads/, or "
+            f"${WORKLOAD_DIR_ENV}); pass the packing with --packing instead")
+    return path
 
 
 def load_packing(path, n_max=None):
@@ -151,14 +190,29 @@ def _threading_layer(threads):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m soilimpact.bench", description=__doc__.split("\n")[0])
-    ap.add_argument("--packing", required=True, help="x y z r table (metres)")
-    ap.add_argument("--steps", type=int, default=20000)
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--workload", choices=sorted(WORKLOADS),
+                     help="a workload of benchmarks/workloads/ (its packing, box and steps)")
+    src.add_argument("--packing", help="x y z r table (metres)")
+    ap.add_argument("--steps", type=int, default=None,
+                    help="timed steps (default: the workload's, else 20000)")
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--box-m", type=float, default=0.02, help="side of the square box (m)")
+    ap.add_argument("--box-m", type=float, default=None,
+                    help="side of the square box in m (default: the workload's, else 0.02)")
     ap.add_argument("--n-max", type=int, default=None, help="use only the first N balls")
     ap.add_argument("--warmup-steps", type=int, default=20)
     a = ap.parse_args(argv)
-    res = run_benchmark(a.packing, a.steps, a.threads, a.box_m, a.n_max, a.warmup_steps)
+    w = WORKLOADS[a.workload] if a.workload else {"steps": 20000, "box_m": 0.02}
+    if a.workload:
+        try:
+            packing = workload_path(a.workload)
+        except FileNotFoundError as err:
+            ap.error(str(err))
+    else:
+        packing = a.packing
+    steps = w["steps"] if a.steps is None else a.steps
+    box_m = w["box_m"] if a.box_m is None else a.box_m
+    res = run_benchmark(packing, steps, a.threads, box_m, a.n_max, a.warmup_steps)
     sys.stdout.write(json.dumps(res) + "\n")
     return 0
 
