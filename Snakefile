@@ -1,5 +1,5 @@
 # Soil column under impact: Duncan-Chang theory (Jianqiu et al. 2024) against DEM.
-# Study description: README.md and STUDY.md. Run: snakemake --cores all
+# Study description: README.md and docs/study.md. Run: snakemake --cores all
 # Targets are listed in `rule all`; each stage lives in workflow/rules/<stage>.smk.
 
 import os
@@ -12,7 +12,8 @@ configfile: "config/config.yaml"
 report: "workflow/report/workflow.rst"
 
 try:
-    from soilimpact.config import ConfigError, check_consistency, validate_schema
+    from soilimpact.config import (ConfigError, check_consistency, numbers_from_command_line,
+                                   validate_schema)
 except ImportError as err:
     raise WorkflowError(
         f"the soilimpact package is not importable ({err}); install it with "
@@ -25,6 +26,10 @@ except ImportError as err:
 # check_consistency covers what the schema cannot (balls vs mould, unique velocities, ...).
 CONFIG_SCHEMA = "workflow/schemas/config.schema.yaml"
 try:
+    # `--config` gives list and mapping elements as text ("velocities_m_s=[1,2,6]" -> '1'):
+    # numbers again where the schema wants one, for what the command line gave only
+    numbers_from_command_line(config, workflow.config_settings.config,
+                              os.path.join(workflow.basedir, CONFIG_SCHEMA))
     validate_schema(config, os.path.join(workflow.basedir, CONFIG_SCHEMA))
     validate(config, CONFIG_SCHEMA)
     check_consistency(config)

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from soilimpact.config import ConfigError, check_consistency, load_config, nominal_radii_mm, si
+from soilimpact.config import (ConfigError, check_consistency, load_config, nominal_radii_mm,
+                               numbers_from_command_line, si, validate_schema)
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config" / "config.yaml"
@@ -56,7 +57,7 @@ def test_shipped_config_is_valid():
     assert loaded["velocities_m_s"] == [1, 2, 3, 4, 5]
     assert loaded["material"]["emod_Pa"] == 1.0e8  # a float, not the text '1.0e8'
     r_min_mm, r_max_mm = nominal_radii_mm(loaded["column"])
-    # STUDY §2: "r_min near 0.95 mm" (0.942 mm at the relaxed porosity 0.40 of the config)
+    # docs/study.md §2: "r_min near 0.95 mm" (0.942 mm at the relaxed porosity 0.40 of the config)
     assert r_min_mm == pytest.approx(0.95, abs=0.01)
     assert r_max_mm == pytest.approx(1.3 * r_min_mm)
 
@@ -275,3 +276,63 @@ def test_snakemake_dry_run_accepts_the_ci_config(tmp_path):
     result = run_snakemake(CI_CONFIG, tmp_path)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "theory_table" in result.stdout and "fig2" in result.stdout
+
+
+# ------------------------------------- numbers given on the command line (issue 26 item 8)
+
+def test_command_line_numeric_text_becomes_numbers_for_number_keys_only(cfg):
+    """What `snakemake --config "velocities_m_s=[1,2.5,6]" "column={n_balls: 100, ...}"`
+    hands over: list and mapping elements as text. Number-typed keys get numbers (int
+    for integer text, as YAML gives), a string-typed key keeps its text."""
+    given = {"velocities_m_s": ["1", "2.5", "6"], "column": {"n_balls": "100", "source_file": "12"},
+             "replicates": 2}
+    merged = with_value(with_value(with_value(cfg, "velocities_m_s", ["1", "2.5", "6"]),
+                                   "column.n_balls", "100"), "column.source_file", "12")
+    converted = numbers_from_command_line(merged, given)
+    assert converted == ["velocities_m_s.0", "velocities_m_s.1", "velocities_m_s.2", "column.n_balls"]
+    assert merged["velocities_m_s"] == [1, 2.5, 6] and type(merged["velocities_m_s"][0]) is int
+    assert merged["column"]["n_balls"] == 100 and merged["column"]["source_file"] == "12"
+    validate_schema(merged)
+    # a key that takes a number or a word ("auto"): numeric text becomes a number, words stay
+    for text, value in (("0.1", 0.1), ("auto", "auto")):
+        merged = with_value(cfg, "impact.max_time_s", text)
+        numbers_from_command_line(merged, {"impact": {"max_time_s": text}})
+        assert merged["impact"]["max_time_s"] == value
+
+
+def test_numeric_text_from_a_config_file_is_still_refused(cfg):
+    # only the command line's text is converted: in a file, '1' is a quoting mistake
+    text = with_value(cfg, "velocities_m_s", ["1", 2])
+    assert numbers_from_command_line(text, {"seed": 1}) == []
+    assert numbers_from_command_line(text, None) == []
+    with pytest.raises(ConfigError, match=r"velocities_m_s.0: '1' is not of type 'number'"):
+        validate_schema(text)
+
+
+def run_snakemake_dry(workdir, *args):
+    return subprocess.run(
+        [shutil.which("snakemake"), "-s", str(REPO / "Snakefile"), "-d", str(workdir), "-n",
+         "--cores", "1", "--configfile", str(CI_CONFIG), *args],
+        capture_output=True, text=True, timeout=300)
+
+
+def planned_impacts(stdout):
+    """The impact folders (v...) of the study's own planned impact jobs."""
+    return sorted(re.findall(r"output: results_ci/impact/v([\d.]+)/metrics.json", stdout))
+
+
+def test_snakemake_adds_a_velocity_and_reruns_one_from_the_command_line(tmp_path):
+    """Per-velocity reruns: a velocity added with --config (list elements reach Snakemake as
+    text) plans its impact; a target with --forcerun impact plans that velocity's job only."""
+    added = run_snakemake_dry(tmp_path, "--config", "velocities_m_s=[1,2,6]")
+    assert added.returncode == 0, added.stdout + added.stderr
+    assert planned_impacts(added.stdout) == ["1", "2", "6"]
+    # a study that has run: its packing is there (stand-ins; a dry run reads no file)
+    packing = tmp_path / "results_ci" / "packing"
+    packing.mkdir(parents=True)
+    for name in ("column.h5", "qa.json"):
+        (packing / name).write_text("")
+    rerun = run_snakemake_dry(tmp_path, "--forcerun", "impact", "--", "results_ci/impact/v2/metrics.json")
+    assert rerun.returncode == 0, rerun.stdout + rerun.stderr
+    assert planned_impacts(rerun.stdout) == ["2"]
+    assert re.search(r"^impact\s+1$", rerun.stdout, re.M) and re.search(r"^total\s+1$", rerun.stdout, re.M)

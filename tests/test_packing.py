@@ -18,7 +18,8 @@ import yaml
 
 from soilimpact.config import load_config
 from soilimpact.dem import Model
-from soilimpact.packing import (porosity_profile, radius_range, read_packing_table,
+from soilimpact.packing import (IMPORT_TOLERANCE_OF_RADIUS, distribute_in_cylinder,
+                                porosity_profile, radius_range, read_packing_table,
                                 undercompaction_heights)
 
 REPO = Path(__file__).resolve().parents[1]
@@ -41,7 +42,7 @@ def test_radius_range_fills_the_cylinder():
     assert rmax == pytest.approx(1.3 * rmin)
     mean_r3 = rmin ** 3 * (1.3 ** 4 - 1) / (4 * 0.3)      # <r^3> of uniform [rmin, 1.3 rmin]
     assert 5225 * 4 / 3 * math.pi * mean_r3 == pytest.approx(0.62 * math.pi * 0.01 ** 2 * 0.15)
-    assert rmin == pytest.approx(0.952e-3, rel=2e-3)       # STUDY §2: r_min near 0.95 mm
+    assert rmin == pytest.approx(0.952e-3, rel=2e-3)       # docs/study.md §2: r_min near 0.95 mm
 
 
 def test_undercompaction_heights_follow_ladd():
@@ -71,6 +72,113 @@ def test_imported_packing_outside_the_mould_is_refused(tmp_path):
         read_packing_table(f, 0.01)
     f.write_text("0 0 0.001 0.001\n0.005 0 0.003 0.001\n")
     assert read_packing_table(f, 0.01).shape == (2, 4)
+
+
+def test_imported_packing_with_negligible_excursions_is_accepted_with_a_warning(tmp_path, caplog):
+    """Issue 26 item 7: a LAMMPS-written column 0.2 um into the floor and 0.4 % past a
+    10 mm mould (0.04 of a 1 mm ball) imports, and the warning names the largest."""
+    f = tmp_path / "lammps.txt"
+    f.write_text("# x y z r (m)\n0 0 0.0009998 0.001\n\n0.00904 0 0.003 0.001\n"
+                 "0.005 0 0.006 0.001\n")
+    with caplog.at_level("WARNING", logger="soilimpact.packing"):
+        table = read_packing_table(f, 0.01)
+    assert table.shape == (3, 4)
+    (record,) = caplog.records
+    text = record.getMessage()
+    assert str(f) in text and "accepted" in text
+    assert "line 4" in text and "40 um = 0.04 of its radius" in text      # the mould's largest
+    assert "line 2" in text and "0.2 um = 0.0002 of its radius" in text   # the floor's
+
+
+def test_imported_packing_beyond_the_tolerance_is_refused_naming_the_ball(tmp_path, caplog):
+    f = tmp_path / "pack.txt"
+    over = 1.5 * IMPORT_TOLERANCE_OF_RADIUS * 0.001       # past the mould by 1.5 x the limit
+    f.write_text(f"0 0 0.001 0.001\n0.00904 0 0.003 0.001\n{0.009 + over!r} 0 0.005 0.001\n")
+    with pytest.raises(ValueError) as err:
+        read_packing_table(f, 0.01)
+    text = str(err.value)
+    assert str(f) in text and "1 ball reaches past the mould radius" in text
+    assert "line 3" in text and f"{over * 1e6:.3g} um" in text and "IMPORT_TOLERANCE_OF_RADIUS" in text
+    f.write_text("0 0 0.0009 0.001\n")                   # 0.1 of its radius into the floor
+    with pytest.raises(ValueError, match=r"below the floor z = 0 .* line 1 .* 100 um = 0.1 of"):
+        read_packing_table(f, 0.01)
+    caplog.clear()
+    f.write_text("0 0 0.001 0.001\n0.009 0 0.003 0.001\n")  # touching exactly: silent
+    with caplog.at_level("WARNING", logger="soilimpact.packing"):
+        read_packing_table(f, 0.01)
+    assert not caplog.records
+
+
+def _all_pairs_distribute(rng, radii, mould_r_m, z_lo, z_hi, max_tries=200000):
+    """The former O(N^2) distribute_in_cylinder, kept as the reference."""
+    n = radii.shape[0]
+    pos = np.empty((n, 3))
+    placed = 0
+    tries = 0
+    while placed < n:
+        tries += 1
+        if tries > max_tries:
+            raise RuntimeError("too dense")
+        r = radii[placed]
+        rho = (mould_r_m - r) * math.sqrt(rng.uniform())
+        phi = rng.uniform(0.0, 2.0 * math.pi)
+        p = np.array([rho * math.cos(phi), rho * math.sin(phi),
+                      rng.uniform(z_lo + r, max(z_hi - r, z_lo + r))])
+        if placed:
+            d2 = ((pos[:placed] - p) ** 2).sum(axis=1)
+            if np.any(d2 < (radii[:placed] + r) ** 2):
+                continue
+        pos[placed] = p
+        placed += 1
+    return pos
+
+
+def _cloud(n, porosity=0.70, mould_r_m=0.01, seed=20240626):
+    """A layer's cloud as make_column sizes it: radii of the study, slab at ``porosity``."""
+    rng = np.random.default_rng(seed)
+    rmin, rmax = radius_range(5225, 0.01, 0.15, 0.40, 1.3)
+    radii = rng.uniform(rmin, rmax, n)
+    h = np.sum(4 / 3 * np.pi * radii ** 3) / (1 - porosity) / (math.pi * (mould_r_m - radii.max()) ** 2)
+    return rng, radii, mould_r_m, 0.004, 0.004 + h
+
+
+@pytest.mark.parametrize("n, porosity", [(700, 0.70), (300, 0.65), (40, 0.999)])
+def test_distribute_equals_the_all_pairs_version_bit_for_bit(n, porosity):
+    """Issue 29 item 4: the cell grid changes the work, not the packing: same positions,
+    bit for bit, and the random stream left where the all-pairs version leaves it."""
+    rng, radii, mould_r_m, z_lo, z_hi = _cloud(n, porosity)
+    if porosity > 0.99:
+        z_hi = z_lo + radii.min()                 # slab thinner than a ball: z = z_lo + r
+    start = rng.bit_generator.state
+    new = distribute_in_cylinder(rng, radii, mould_r_m, z_lo, z_hi)
+    after_new = rng.bit_generator.state
+    rng.bit_generator.state = start
+    ref = _all_pairs_distribute(rng, radii, mould_r_m, z_lo, z_hi)
+    assert new.tobytes() == ref.tobytes()
+    assert after_new == rng.bit_generator.state
+    gap = np.linalg.norm(new[:, None] - new[None], axis=2) - (radii[:, None] + radii[None])
+    assert np.all(gap[~np.eye(n, dtype=bool)] >= 0)
+
+
+def test_distribute_work_per_trial_does_not_grow_with_the_ball_count():
+    """O(N): the overlap checks per trial stay flat from 1000 to 8000 balls (the all-pairs
+    version makes on average N/2 per trial: 16x the total work at 8x the balls is what
+    quadratic looks like; linear is 8x)."""
+    work = {}
+    for n in (1000, 8000):
+        rng, radii, mould_r_m, z_lo, z_hi = _cloud(n, mould_r_m=0.02)
+        w = {}
+        distribute_in_cylinder(rng, radii, mould_r_m, z_lo, z_hi, work=w)
+        work[n] = w
+    per_trial = {n: w["pair_checks"] / w["tries"] for n, w in work.items()}
+    assert per_trial[8000] < 1.2 * per_trial[1000] and per_trial[8000] < 20
+    assert work[8000]["pair_checks"] < 1.5 * 8 * work[1000]["pair_checks"]
+
+
+def test_distribute_refuses_a_slab_too_full():
+    rng, radii, mould_r_m, z_lo, z_hi = _cloud(200, porosity=0.2)
+    with pytest.raises(RuntimeError, match="could not place 200 balls"):
+        distribute_in_cylinder(rng, radii, mould_r_m, z_lo, z_hi, max_tries=5000)
 
 
 RUNNER = """

@@ -10,7 +10,7 @@ from soilimpact import theory
 PAPER = dict(a=0.11, b=0.17, rho=1.8)  # paper §2.3, as printed
 SI = dict(a=1.1e-7, b=1.7e-7, rho=1800.0)  # 0.11 and 0.17 MPa^-1, 1800 kg/m^3
 VELOCITIES = [1, 2, 3, 4, 5]
-# paper Table 1 (STUDY §1)
+# paper Table 1 (docs/study.md §1)
 TABLE1_EPS1 = [0.322, 0.484, 0.565, 0.606, 0.626]
 TABLE1_D0_OVER_D = [0.721, 0.509, 0.380, 0.300, 0.246]
 
@@ -105,7 +105,7 @@ def test_eq17_equals_eq16_with_eq7(params, convention):
 
 
 def test_si_reading_is_far_from_table1():
-    # STUDY §1 unit audit: consistent SI gives |eps1| ~ 0.014 at 1 m/s, not 0.322
+    # docs/study.md §1 unit audit: consistent SI gives |eps1| ~ 0.014 at 1 m/s, not 0.322
     eps_si = theory.axial_strain(np.array(VELOCITIES, float), **SI, convention="si")
     np.testing.assert_allclose(eps_si, [0.01392, 0.02755, 0.04088, 0.05393, 0.06668], atol=5e-5)
     assert theory.end_diameter_ratio(1.0, **SI, convention="si") == pytest.approx(0.9928, abs=1e-4)
@@ -161,3 +161,103 @@ def test_convention_is_required(function):
             function(1.0, PAPER["a"], PAPER["b"], PAPER["rho"], wrong)
     with pytest.raises(ValueError, match="convention"):
         theory.eps1_asymptote(PAPER["a"], PAPER["b"], "MPa")
+
+
+# ------------------------------------------- the strengthless column (issue 26 item 4)
+
+M_KG, RHO_KG_M3, COLUMN_R_M = 0.085, 1800.0, 0.010     # paper Table 2
+
+
+def rk4_strengthless(v0, mass_kg, rho, area_m2, carried, t_end_s, n_steps=4000):
+    """Integrate the impactor's motion in time from (x, v) = (0, v0); returns x(t), v(t).
+
+    thrown aside: M dv/dt = -rho A v^2; carried (snowplow): d[(M + rho A x) v]/dt = 0,
+    i.e. (M + rho A x) dv/dt = -rho A v^2.
+    """
+    def rate(state):
+        x, v = state
+        moving_mass = mass_kg + (rho * area_m2 * x if carried else 0.0)
+        return np.array([v, -rho * area_m2 * v * v / moving_mass])
+
+    h = t_end_s / n_steps
+    state = np.array([0.0, v0])
+    out = [state]
+    for _ in range(n_steps):
+        k1 = rate(state)
+        k2 = rate(state + 0.5 * h * k1)
+        k3 = rate(state + 0.5 * h * k2)
+        k4 = rate(state + h * k3)
+        state = state + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(state)
+    return np.array(out).T
+
+
+def test_decay_length_uses_the_column_cross_section():
+    """The impactor (r 40 mm) is wider than the column (r 10 mm): its face meets only
+    pi R^2 of soil. lambda / H = impactor mass / column mass: with the paper's (0.085 kg
+    each, Table 2) lambda is the column length, 150 mm."""
+    area = math.pi * COLUMN_R_M**2
+    lam = theory.strengthless_decay_length_m(M_KG, RHO_KG_M3, area)
+    assert lam == M_KG / (RHO_KG_M3 * area)
+    column_mass_kg = RHO_KG_M3 * area * 0.150
+    assert lam / 0.150 == pytest.approx(M_KG / column_mass_kg, rel=1e-12)
+    assert lam == pytest.approx(0.150, rel=3e-3)
+    for bad in (dict(impactor_mass_kg=0.0), dict(bulk_density_kg_m3=-1.0), dict(area_m2=math.nan)):
+        args = dict(impactor_mass_kg=M_KG, bulk_density_kg_m3=RHO_KG_M3, area_m2=area) | bad
+        with pytest.raises(ValueError, match=f"^{next(iter(bad))} must"):
+            theory.strengthless_decay_length_m(**args)
+
+
+@pytest.mark.parametrize("carried, closed_form", [(False, theory.speed_thrown_aside),
+                                                  (True, theory.speed_snowplow)])
+@pytest.mark.parametrize("v0", [1.0, 5.0])
+def test_strengthless_closed_forms_match_the_integrated_ode(carried, closed_form, v0):
+    area = math.pi * COLUMN_R_M**2
+    lam = theory.strengthless_decay_length_m(M_KG, RHO_KG_M3, area)
+    x, v = rk4_strengthless(v0, M_KG, RHO_KG_M3, area, carried, t_end_s=3.0 * lam / v0)
+    assert x[-1] > lam                                  # well into the decay
+    np.testing.assert_allclose(closed_form(x, v0, lam), v, rtol=1e-9)
+
+
+def test_strengthless_speeds_are_array_friendly_and_checked():
+    x = np.array([[0.0, 0.1], [0.2, 0.3]])
+    assert theory.speed_thrown_aside(x, 2.0, 0.1).shape == (2, 2)
+    assert theory.speed_snowplow(x, 2.0, 0.1)[0, 1] == pytest.approx(1.0)
+    assert theory.speed_thrown_aside(0.1, 2.0, 0.1) == pytest.approx(2.0 / math.e)
+    assert isinstance(theory.speed_snowplow(0.1, 2.0, 0.1), float)
+    assert theory.speed_thrown_aside(0.1, 2.0, math.inf) == 2.0      # no soil, no slowing
+    with pytest.raises(ValueError, match="x_m"):
+        theory.speed_snowplow(-0.1, 2.0, 0.1)
+    with pytest.raises(ValueError, match="decay_length_m"):
+        theory.speed_thrown_aside(0.1, 2.0, 0.0)
+
+
+@pytest.mark.parametrize("model, closed_form", [("thrown_aside", theory.speed_thrown_aside),
+                                                ("snowplow", theory.speed_snowplow)])
+def test_fit_recovers_a_known_decay_length(model, closed_form):
+    x = np.linspace(0.0, 0.08, 60)
+    v0, lam = 3.0, 0.12
+    exact = theory.fit_decay_length(x, closed_form(x, v0, lam), v0, model=model)
+    assert exact["decay_length_m"] == pytest.approx(lam, rel=1e-9)
+    assert exact["rms_residual"] < 1e-9 and exact["n_points"] == 60
+    # noisy, with the tail where the impactor has stopped (v <= 0) skipped
+    v = closed_form(x, v0, lam) + np.random.default_rng(1).normal(0.0, 0.02, x.size)
+    v = np.concatenate([v, [0.0, -0.01]])
+    fit = theory.fit_decay_length(np.concatenate([x, [0.09, 0.1]]), v, v0, model=model)
+    assert fit["n_points"] == 60
+    assert fit["decay_length_m"] == pytest.approx(lam, rel=0.02)
+    assert fit["rms_residual"] == pytest.approx(0.02, rel=0.3)
+    # the other limit fits the same curve worse
+    other = "snowplow" if model == "thrown_aside" else "thrown_aside"
+    assert theory.fit_decay_length(x, closed_form(x, v0, lam), v0, model=other)["rms_residual"] > 0.01
+
+
+def test_fit_without_slowing_and_bad_input():
+    x = np.linspace(0.0, 0.05, 10)
+    assert theory.fit_decay_length(x, np.full(10, 2.0), 2.0)["decay_length_m"] == math.inf
+    with pytest.raises(ValueError, match="model"):
+        theory.fit_decay_length(x, np.full(10, 2.0), 2.0, model="plough")
+    with pytest.raises(ValueError, match="no point"):
+        theory.fit_decay_length(x, np.zeros(10), 2.0)
+    with pytest.raises(ValueError, match="same length"):
+        theory.fit_decay_length(x, np.ones(9), 2.0)

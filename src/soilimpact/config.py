@@ -92,6 +92,61 @@ def validate_schema(cfg: Any, schema_path: str | Path | None = None) -> Any:
     return cfg
 
 
+#: Numeric text as `snakemake --config` may hand it over ('1', '2.5', '1e8', '-3').
+_NUMBER_TEXT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+_INTEGER_TEXT = re.compile(r"[+-]?\d+")
+
+
+def numbers_from_command_line(cfg: Any, command_line: Mapping | None,
+                              schema_path: str | Path | None = None) -> list[str]:
+    """Numeric text given on the command line for number-typed keys, made numbers, in place.
+
+    `snakemake --config "velocities_m_s=[1,2,6]"` hands the list's elements over as text
+    ('1', '2', '6'; only a bare top-level value is parsed as a number). Where such text
+    stands in `cfg` for a key the schema types as a number or an integer, and the same
+    text is in `command_line` (Snakemake's `workflow.config_settings.config`) at the same
+    place, it becomes an int ('1') or a float ('2.5', '1.0e8'), as YAML in a file would
+    give. Text from a config file is never touched: the schema refuses it there.
+    Returns the dotted keys converted.
+    """
+    if not command_line:
+        return []
+    root = load_schema(schema_path)
+    converted: list[str] = []
+
+    def walk(node, given, schema, path):
+        schema = _subschema(root, schema)
+        if isinstance(node, dict) and isinstance(given, Mapping):
+            for key, value in given.items():
+                if key in node:
+                    sub = schema.get("properties", {}).get(key, {})
+                    node[key] = walk(node[key], value, sub, path + [key])
+            return node
+        if isinstance(node, list) and isinstance(given, list) and len(node) == len(given):
+            return [walk(item, item_given, schema.get("items", {}), path + [k])
+                    for k, (item, item_given) in enumerate(zip(node, given))]
+        if (isinstance(node, str) and node == given and _NUMBER_TEXT.fullmatch(node.strip())
+                and _takes_a_number(root, schema)):
+            converted.append(_dotted(path))
+            text = node.strip()
+            return int(text) if _INTEGER_TEXT.fullmatch(text) else float(text)
+        return node
+
+    walk(cfg, command_line, root, [])
+    return converted
+
+
+def _takes_a_number(root: dict, schema: dict) -> bool:
+    """Whether `schema` admits a number: its type, or a branch of oneOf / anyOf
+    (`impact.max_time_s`: "auto" or a number)."""
+    schema = _subschema(root, schema)
+    types = schema.get("type")
+    if {"number", "integer"} & set(types if isinstance(types, list) else [types]):
+        return True
+    return any(_takes_a_number(root, branch)
+               for branch in schema.get("oneOf", []) + schema.get("anyOf", []))
+
+
 def _with_defaults(validator_cls):
     """The jsonschema FAQ recipe (also Snakemake's): `properties` fills `default`s."""
     validate_properties = validator_cls.VALIDATORS["properties"]
@@ -185,7 +240,7 @@ def _integers_to_int(instance, schema: dict, root: dict) -> None:
 # ------------------------------------------------------------------- semantic checks
 
 def nominal_radii_mm(column: Mapping) -> tuple[float, float]:
-    """(r_min, r_max) in mm such that `n_balls` relaxed balls fill the mould (STUDY §2).
+    """(r_min, r_max) in mm such that `n_balls` relaxed balls fill the mould (docs/study.md §2).
 
     Radii are uniform in [r_min, q r_min] (q = radius_ratio), so E[r^3] =
     r_min^3 (q^4 - 1) / (4 (q - 1)); the balls' volume equals (1 - porosity) of the mould

@@ -1,4 +1,4 @@
-"""Sample preparation (STUDY §2-3, protocol steps 1-3) on the DEM engine.
+"""Sample preparation (docs/study.md §2-3, protocol steps 1-3) on the DEM engine.
 
 1. Layered packing in a rigid cylindrical mould on a rigid floor, five layers of equal ball
    count, following the multi-layer under-compaction idea (Ladd 1978; Jiang, Konrad &
@@ -14,7 +14,7 @@
 2. Gravity settling of the whole column, with the study's contact model, until the mean
    unbalanced-force ratio (PFC ``aratio``) is below the target. The height and porosity
    reached are reported, not forced: r_min (from ``relaxed_porosity_guess``) is how "the
-   radius scale is chosen so that the relaxed balls fill the mould" (STUDY §2).
+   radius scale is chosen so that the relaxed balls fill the mould" (docs/study.md §2).
 3. Bonds at touching contacts, mould removed, balls on the floor fixed, gravity off, rest.
 
 Radii are uniform in [r_min, ratio r_min], r_min sized from ``relaxed_porosity_guess``; the
@@ -44,6 +44,12 @@ APPROACH_POROSITY = 0.5  # ... to the height of a loose pile of the layer
 PLATEN_HOLD_CHECKS = 10  # the pressure limit must hold this many checks (100 cycles apart)
 LAYER_ARATIO = 1e-2      # under the platen each layer relaxes to this ratio (or LAYER_MAX_STEPS)
 LAYER_MAX_STEPS = 100000
+# An imported ball (column.source: file) may reach past the mould or below the floor by
+# this fraction of its radius: a few % is the overlap of a packing made under load
+# elsewhere (LAMMPS: 0.2 um at the floor, 0.4 % of a 10 mm mould = 0.04 of a 1 mm ball),
+# which the walls undo softly as the column pre-settles (generation contact, local damping)
+IMPORT_TOLERANCE_OF_RADIUS = 0.05
+IMPORT_ROUNDING_OF_RADIUS = 1e-9   # below this, the text's rounding: not even a warning
 
 
 def radius_range(n_balls, radius_m, length_m, porosity, ratio):
@@ -62,12 +68,53 @@ def undercompaction_heights(length_m, n_layers, u_first, u_last):
     return length_m / n_layers * ((i - 1) + (1.0 + u)), u
 
 
-def distribute_in_cylinder(rng, radii, mould_r_m, z_lo, z_hi, max_tries=200000):
+def distribute_in_cylinder(rng, radii, mould_r_m, z_lo, z_hi, max_tries=None, work=None):
     """Ball centres at random in the slab, each ball inside the mould and clear of the
     others at the given radii (random sequential addition); raises if the slab is too full.
+
+    O(N): a trial is checked only against the balls of the grid cells (as wide as the
+    largest diameter) within reach of it, not against every ball placed. The draws, the
+    arithmetic of the overlap test and so every decision are those of the all-pairs test
+    (tests/test_packing.py compares the two bit for bit): a seed gives the same packing.
+    ``max_tries``: trials before giving up, by default 200 per ball (at least 200000; a
+    loose cloud of porosity 0.7 takes about 13 per ball). ``work``: a dict, if given,
+    receives the counts ``tries`` and ``pair_checks``.
     """
     n = radii.shape[0]
+    if max_tries is None:
+        max_tries = max(200000, 200 * n)
     pos = np.empty((n, 3))
+    radius = radii.tolist()            # Python floats: the same values, faster to index
+    r_max = max(radius, default=0.0)
+    cell_m = 2.0 * r_max               # a ball overlaps only balls of the cells within reach
+    # cell (i, j, k) -> key k W^2 + i W + j, with |i|, |j| < W / 2 inside the mould
+    width = 2 * math.ceil(mould_r_m / cell_m) + 5 if n else 1
+    cells = {}                         # key -> the cell's balls, as (index, x, y, z)
+    random, uniform, two_pi = rng.random, rng.uniform, 2.0 * math.pi
+    checks = 0
+
+    def overlaps(x, y, z, r):
+        """Whether a ball placed already overlaps the trial ball (x, y, z, r)."""
+        nonlocal checks
+        # the cells that a ball within r + r_max of the centre can be in (1e-9: rounding
+        # must not drop one)
+        reach = (r + r_max) * (1.0 + 1e-9)
+        j0, j1 = math.floor((y - reach) / cell_m), math.floor((y + reach) / cell_m) + 1
+        for k in range(math.floor((z - reach) / cell_m), math.floor((z + reach) / cell_m) + 1):
+            for i in range(math.floor((x - reach) / cell_m), math.floor((x + reach) / cell_m) + 1):
+                row = (k * width + i) * width
+                for j in range(j0, j1):
+                    for q, qx, qy, qz in cells.get(row + j, ()):
+                        checks += 1
+                        # as numpy's ((pos - p) ** 2).sum(axis=1) < (r_q + r) ** 2 of the
+                        # all-pairs test, summed left to right: the same rounding, so the
+                        # same decision at a touching pair
+                        dx, dy, dz = qx - x, qy - y, qz - z
+                        sum_r = radius[q] + r
+                        if dx * dx + dy * dy + dz * dz < sum_r * sum_r:
+                            return True
+        return False
+
     placed = 0
     tries = 0
     while placed < n:
@@ -75,17 +122,23 @@ def distribute_in_cylinder(rng, radii, mould_r_m, z_lo, z_hi, max_tries=200000):
         if tries > max_tries:
             raise RuntimeError(f"packing: could not place {n} balls in the slab "
                                f"[{z_lo:.4g}, {z_hi:.4g}] m (too dense to generate)")
-        r = radii[placed]
-        rho = (mould_r_m - r) * math.sqrt(rng.uniform())
-        phi = rng.uniform(0.0, 2.0 * math.pi)
-        p = np.array([rho * math.cos(phi), rho * math.sin(phi),
-                      rng.uniform(z_lo + r, max(z_hi - r, z_lo + r))])
-        if placed:
-            d2 = ((pos[:placed] - p) ** 2).sum(axis=1)
-            if np.any(d2 < (radii[:placed] + r) ** 2):
-                continue
-        pos[placed] = p
+        r = radius[placed]
+        # the draws of the former version, in its order, so a seed gives the same packing:
+        # rng.uniform() and uniform(0, 2 pi) are 0 + 1 d and 0 + 2 pi d of one random(),
+        # exact with or without a fused multiply-add (random() is 4x quicker); z's is not
+        rho = (mould_r_m - r) * math.sqrt(random())
+        phi = two_pi * random()
+        x, y = rho * math.cos(phi), rho * math.sin(phi)
+        z = uniform(z_lo + r, max(z_hi - r, z_lo + r))
+        if overlaps(x, y, z, r):
+            continue
+        pos[placed] = (x, y, z)
+        key = (math.floor(z / cell_m) * width + math.floor(x / cell_m)) * width \
+            + math.floor(y / cell_m)
+        cells.setdefault(key, []).append((placed, x, y, z))
         placed += 1
+    if work is not None:
+        work.update(tries=tries, pair_checks=checks)
     return pos
 
 
@@ -207,6 +260,7 @@ def make_column(cfg_si, checkpoint_path=None):
     settle_every = 1000                # settling checks aratio every this many cycles
     common = dict(gravity_m_s2=(0, 0, -st["gravity_m_s2"]), local_damping=st["local_damping"],
                   timestep_safety=dem["timestep_safety"], skin_m=dem["verlet_skin_m"],
+                  steps_per_contact=dem.get("steps_per_contact", 20),
                   max_overlap_fraction=3.0)            # generation clouds overlap by design
     mould = 1                          # wall 0 is the floor, wall 1 the mould
 
@@ -391,7 +445,12 @@ def make_column(cfg_si, checkpoint_path=None):
 
 def read_packing_table(path, mould_r_m):
     """An imported packing ``x y z r`` (metres, whitespace, '#' comments), checked to fit
-    the mould (axis x = y = 0, floor z = 0); errors name the file."""
+    the mould (axis x = y = 0, floor z = 0); errors name the file.
+
+    A ball may reach past the mould radius or below the floor by up to
+    IMPORT_TOLERANCE_OF_RADIUS of its own radius (a warning names the largest); beyond
+    that the table is refused, naming the ball and by how much.
+    """
     try:
         table = np.loadtxt(path, comments="#", ndmin=2)
     except (OSError, ValueError) as exc:
@@ -402,12 +461,53 @@ def read_packing_table(path, mould_r_m):
     x, y, z, r = table.T
     if np.any(r <= 0) or not np.all(np.isfinite(table)):
         raise ValueError(f"column.source_file {path}: radii must be > 0 and values finite")
-    outside = np.hypot(x, y) + r > mould_r_m * (1 + 1e-9)
-    if outside.any() or np.any(z - r < -1e-9 * r.max()):
-        raise ValueError(f"column.source_file {path}: {int(outside.sum())} balls lie outside "
-                         f"the mould of radius {mould_r_m} m centred on x = y = 0, or below "
-                         "the floor z = 0")
+    lines = _data_line_numbers(path, table.shape[0])
+    refused, accepted = [], []
+    for where, excess_m in ((f"past the mould radius {mould_r_m:g} m (axis x = y = 0)",
+                             np.hypot(x, y) + r - mould_r_m),
+                            ("below the floor z = 0", r - z)):
+        fraction = excess_m / r
+        worst = int(np.argmax(fraction))
+        if fraction[worst] <= IMPORT_ROUNDING_OF_RADIUS:
+            continue
+        beyond = int(np.sum(fraction > IMPORT_TOLERANCE_OF_RADIUS))
+        largest = (f"farthest: the {_ball_name(table, worst, lines)}, by "
+                   f"{excess_m[worst] * 1e6:.3g} um = {fraction[worst]:.3g} of its radius")
+        if beyond:
+            refused.append(f"{_balls(beyond)} {where} by more than "
+                           f"{IMPORT_TOLERANCE_OF_RADIUS:g} of its radius, {largest}")
+        else:
+            accepted.append(f"{_balls(int(np.sum(fraction > IMPORT_ROUNDING_OF_RADIUS)))} "
+                            f"{where}, {largest}")
+    if refused:
+        raise ValueError(f"column.source_file {path}: " + "; ".join(refused)
+                         + f" (the limit is soilimpact.packing.IMPORT_TOLERANCE_OF_RADIUS = "
+                         f"{IMPORT_TOLERANCE_OF_RADIUS:g}; move or shrink those balls, or "
+                         "scale the packing to the mould)")
+    if accepted:
+        log.warning("column.source_file %s: accepted, as within IMPORT_TOLERANCE_OF_RADIUS = "
+                    "%g of a radius (the walls push the balls in as the column settles): %s",
+                    path, IMPORT_TOLERANCE_OF_RADIUS, "; ".join(accepted))
     return table
+
+
+def _data_line_numbers(path, n_rows):
+    """Line number (1-based) in the file of each table row, or None if it cannot tell."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            numbers = [k for k, line in enumerate(fh, 1) if line.split("#", 1)[0].strip()]
+    except OSError:
+        return None
+    return numbers if len(numbers) == n_rows else None
+
+
+def _balls(count):
+    return "1 ball reaches" if count == 1 else f"{count} balls reach"
+
+
+def _ball_name(table, row, lines):
+    where = f"line {lines[row]}" if lines else f"row {row + 1}"
+    return f"ball on {where} (x y z r = {' '.join(f'{v:.6g}' for v in table[row])} m)"
 
 
 class Checkpointer:
