@@ -25,20 +25,20 @@ theory:
   paper_a: 0.11                 # Duncan-Chang a (Eq. 7), as printed
   paper_b: 0.17                 # Duncan-Chang b (Eq. 7), as printed
   paper_rho: 1.8                # "1.8 g/mm^3" (paper §2.3), used as the number 1.8
-  # Consistent SI reading (STUDY §1 unit audit): a, b in 1/MPa as printed -> 1/Pa.
+  # Consistent SI reading (docs/study.md §1 unit audit): a, b in 1/MPa as printed -> 1/Pa.
   si_a_per_Pa: 1.1e-7           # 0.11 MPa^-1 = 1/E_i
   si_b_per_Pa: 1.7e-7           # 0.17 MPa^-1 = 1/(sigma1-sigma3)_ult
   si_rho_kg_m3: 1800.0          # bulk density (Table 2)
   curve_v_max_m_s: 6.0          # Fig. 2 abscissa range
 
-column:                         # soil sample (paper Table 2, STUDY §2)
+column:                         # soil sample (paper Table 2, docs/study.md §2)
   length_mm: 40.0               # REDUCED (paper Table 2: 150)
   radius_mm: 6.0                # REDUCED (paper Table 2: 10), mould radius
   bulk_density_kg_m3: 1800.0    # Table 2 -> column mass 0.0848 kg
   n_balls: 464                  # REDUCED (paper §3.1: 5225), r_min 0.95 mm as in the full column
   generation_porosity: 0.30     # Table 2: porosity of each freshly generated layer (PFC distribute)
   relaxed_porosity_guess: 0.43  # REDUCED mould (R = 6.3 r_min) packs looser than the full one (0.38)
-  radius_ratio: 1.3             # r_max / r_min, radii uniform in [r_min, 1.3 r_min] (STUDY §2)
+  radius_ratio: 1.3             # r_max / r_min, radii uniform in [r_min, 1.3 r_min] (docs/study.md §2)
   n_layers: 5                   # paper §3.1 five layers
   undercompaction_first: 0.10   # U_1 of Ladd (1978): first layer under-compacted by 10 %
   undercompaction_last: 0.0     # U_N
@@ -47,7 +47,7 @@ column:                         # soil sample (paper Table 2, STUDY §2)
   source: generate              # generate | file (import a packing `x y z r` in metres)
   source_file: ""               # path of the imported packing when source = file
 
-material:                       # contact model, paper Table 3 in PFC3D semantics (STUDY §2)
+material:                       # contact model, paper Table 3 in PFC3D semantics (docs/study.md §2)
   # (write exponents with a sign: YAML 1.1, as read by PyYAML and Snakemake, takes 1.0e8 for text)
   emod_Pa: 1.0e+8               # Table 3 emod = 100, read as 100 MPa (effective modulus E*)
   kratio: 0.01                  # Table 3 kratio
@@ -64,12 +64,13 @@ material:                       # contact model, paper Table 3 in PFC3D semantic
 
 dem:                            # numerical controls (not in the paper)
   timestep_safety: 0.8          # dt = safety * min_i sqrt(m_i / k_i) (PFC-like automatic step)
+  steps_per_contact: 20         # and dt <= t_c / this, t_c the shortest damped normal contact duration
   verlet_skin_mm: 0.2           # neighbour list skin; rebuilt when a ball moved > skin/2
   checkpoint_interval_steps: 200000 # HDF5 checkpoint of long runs
   progress_interval_s: 10.0     # progress line (step, time, rate, ETA) in the rule log
   max_overlap_fraction: 0.5     # blow-up guard: overlap > this * smaller radius aborts
 
-settling:                       # protocol step 2 (STUDY §3)
+settling:                       # protocol step 2 (docs/study.md §3)
   gravity_m_s2: 9.81
   local_damping: 0.7            # local (non-viscous) damping, quasi-static stages only
   aratio_target: 1.0e-5         # PFC solve aratio (dimensionless)
@@ -77,7 +78,7 @@ settling:                       # protocol step 2 (STUDY §3)
   rest_steps: 20000             # REDUCED (50000); step 3: rest after bonding and mould removal, at most
   rest_velocity_m_s: 5.0e-5       # step 3: the rest ends once no ball is faster than this
 
-impact:                         # protocol step 4 (STUDY §3)
+impact:                         # protocol step 4 (docs/study.md §3)
   impactor_shape: clump         # clump (paper) | flat (exact rigid disc face)
   impactor_radius_mm: 20.0      # REDUCED (paper Table 2: 40)
   impactor_thickness_mm: 20.0   # Table 2 rigid plane length
@@ -85,8 +86,13 @@ impact:                         # protocol step 4 (STUDY §3)
   impactor_n_pebbles: 600       # REDUCED (paper §3.1: 4319); target, nearest lattice used
   drop_gap_mm: 50.0             # paper §3.2: 5 cm above the column top
   free_flight_skip: true        # advance the free flight analytically to 1 mm above contact
-  max_time_s: 0.05              # hard limit of simulated time after first contact
-  rest_velocity_m_s: 0.005      # column "at rest": max ball speed below this
+  max_time_s: auto              # safety cap after first contact: auto = 6 L0/v0 + 50 transit times; a number = explicit cap (truncated run)
+  rest_velocity_m_s: 0.005      # main cluster "at rest": its fastest free ball slower than this
+  post_zero_transit_times: 20.0 # after zero velocity: at most max(this x elastic transit time, ...
+  post_zero_loading_fraction: 0.1 # ... this x loading time) unless separated and at rest first
+  slow_speed_fraction: 0.05     # also record when the impactor first falls below this x v0
+  frame_interval_s: auto        # frames for ParaView / animation; auto = min_frames..2 min_frames evenly spaced
+  min_frames: 50
 
 calibration:                    # issue 8: Duncan-Chang a, b measured on the DEM column (not in the paper)
   sigma3_Pa: [0, 5000, 20000]   # confining stresses of the virtual compression tests (0 = unconfined)
@@ -103,7 +109,7 @@ calibration:                    # issue 8: Duncan-Chang a, b measured on the DEM
   max_consolidation_steps: 400000 # lateral stress brought to sigma3 within this many cycles
 
 sensitivity:                    # issue 8: `snakemake sensitivity`; each overlay is config/overlays/<name>.yaml
-  overlays: [kratio_ks_over_kn, emod_100kPa, impactor_flat, shearf_no_limit, bonds_x10, bonds_x100, bonds_x1000, bonds_x1000_no_strength]
+  overlays: [kratio_ks_over_kn, emod_100kPa, impactor_flat, shearf_no_limit, bonds_x10, bonds_x100, bonds_x1000, bonds_x1000_no_strength, dp_mode_2]
 
 inverse:                        # issue 8: `snakemake inverse`: which bond strength / friction comes closest to Table 1
   cb_tenf_N: [0.01, 0.1, 1.0, 10.0, 100.0] # bond tensile strengths of the sweep

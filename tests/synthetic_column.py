@@ -77,6 +77,41 @@ def lattice_column(path=None, radius_m=1e-3, column_radius_m=5e-3, n_layers=8,
     return _finish(model, sim, path, cfg, bulk_density_kg_m3)
 
 
+def gas_column(path=None, radius_m=1e-3, column_radius_m=5e-3, height_m=0.02,
+               solid_fraction=0.2, seed=3, material=None, bulk_density_kg_m3=1800.0):
+    """A column without any strength: balls of one radius at random, none touching (no
+    contacts, no bonds), at rest in the mould's place with the mould removed. An impactor
+    only hands momentum to the grains it meets (theory.speed_thrown_aside / _snowplow)."""
+    rng = np.random.default_rng(seed)
+    r = radius_m
+    n = int(solid_fraction * math.pi * column_radius_m ** 2 * height_m / (4 / 3 * math.pi * r ** 3))
+    pos = []
+    while len(pos) < n:
+        rho = (column_radius_m - r) * math.sqrt(rng.uniform())
+        phi = rng.uniform(0, 2 * math.pi)
+        p = np.array([rho * math.cos(phi), rho * math.sin(phi),
+                      rng.uniform(1.05 * r, height_m - r)])
+        if not pos or np.min(np.linalg.norm(np.array(pos) - p, axis=1)) > 2.05 * r:
+            pos.append(p)
+    pos = np.array(pos)
+    top = float((pos[:, 2] + r).max())
+    radii = np.full(n, r)
+    grain = bulk_density_kg_m3 * math.pi * column_radius_m ** 2 * top / np.sum(
+        4 / 3 * np.pi * radii ** 3)
+    model = Model()
+    model.add_plane((0, 0, 0), (0, 0, 1))
+    model.add_cylinder((0, 0, 0), (0, 0, 1), column_radius_m, (-1.0, 1.0))
+    model.add_balls(pos, radii, density_kg_m3=grain)
+    mat = dict(MATERIAL if material is None else material)
+    sim = Simulation(model, ContactParams.from_config(_si(mat)), timestep_safety=0.8,
+                     skin_m=2e-4)
+    cfg = {"seed": int(seed), "material": mat, "dem": DEM,
+           "column": {"length_mm": top * 1e3, "radius_mm": column_radius_m * 1e3,
+                      "n_balls": int(n), "bulk_density_kg_m3": bulk_density_kg_m3,
+                      "source": "synthetic gas"}}
+    return _finish(model, sim, path, cfg, bulk_density_kg_m3)
+
+
 def settled_column(path=None, n_balls=505, column_radius_m=6e-3, r_min_m=0.95e-3,
                    ratio=1.3, seed=1, material=None, bulk_density_kg_m3=1800.0,
                    settle_steps=400000, aratio=1e-3, rest_steps=5000, gravity_m_s2=9.81,

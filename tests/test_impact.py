@@ -191,13 +191,48 @@ def test_run_file_and_xdmf(short_impact):
         assert n_all == metrics["n_balls"] + metrics["n_pebbles"]
     root = ET.parse(paths["xdmf"]).getroot()
     grids = root.findall(".//Grid[@GridType='Uniform']")
-    assert [g.get("Name") for g in grids] == ["initial", "first_contact", "zero_velocity",
-                                              "final"]
-    for item in root.iter("DataItem"):
-        fname, dset = item.text.strip().split(":")
-        assert fname == "run.h5"
-        with h5py.File(paths["run"], "r") as f:
+    names = [g.get("Name") for g in grids]
+    # one temporal collection: the frames and the four named snapshots, in time order
+    assert [n for n in names if not n.startswith("frame_")] == [
+        "initial", "first_contact", "zero_velocity", "final"]
+    times = [float(g.find("Time").get("Value")) for g in grids]
+    assert times == sorted(times) and len(set(times)) == len(times)
+    assert sum(n.startswith("frame_") for n in names) >= 20
+    with h5py.File(paths["run"], "r") as f:
+        for item in root.iter("DataItem"):
+            fname, dset = item.text.strip().split(":")
+            assert fname == "run.h5"
             assert dset in f
+            assert item.get("Dimensions") == " ".join(map(str, f[dset].shape))
+        fr = f["frames"]
+        n_frames = fr["time_s"].shape[0]
+        assert 50 <= n_frames < 100                # impact.min_frames .. 2 min_frames
+        dt = np.diff(fr["time_s"][()])
+        assert np.all(dt > 0) and dt[:-1].max() <= 1.5 * np.median(dt)  # evenly spaced
+        assert fr["0000"]["pos_m"].shape == (n_all, 3) and fr["0000"]["pos_m"].dtype == np.float32
+        last = fr[f"{n_frames - 1:04d}"]
+        assert last.attrs["step"] == f["snapshots"]["final"].attrs["step"]
+        np.testing.assert_allclose(last["pos_m"][()], f["snapshots"]["final"]["pos_m"][()],
+                                   rtol=0, atol=1e-7)
+
+
+def test_vtk_xdmf_reader_opens_the_frames(short_impact):
+    """VTK's XDMF reader (ParaView's "XDMF Reader") opens run.xdmf with every time step."""
+    vtk = pytest.importorskip("vtkmodules.vtkIOXdmf2")
+    from vtkmodules.vtkCommonExecutionModel import vtkStreamingDemandDrivenPipeline as sddp
+    _, paths = short_impact
+    reader = vtk.vtkXdmfReader()
+    reader.SetFileName(str(paths["xdmf"]))
+    reader.UpdateInformation()
+    times = reader.GetOutputInformation(0).Get(sddp.TIME_STEPS())
+    with h5py.File(paths["run"], "r") as f:
+        n_frames = f["frames"]["time_s"].shape[0]
+        n_all = f["snapshots"]["final"]["pos_m"].shape[0]
+    assert len(times) >= n_frames
+    reader.UpdateTimeStep(times[len(times) // 2])
+    out = reader.GetOutputDataObject(0)
+    assert out.GetNumberOfPoints() == n_all
+    assert out.GetPointData().GetArray("displacement_m").GetNumberOfComponents() == 3
 
 
 def test_flat_impactor_short_impact(column_file, tmp_path):
@@ -248,3 +283,95 @@ def test_a_blow_up_stops_the_study_but_is_a_recorded_result_of_a_variant(column_
     with h5py.File(paths[1], "r") as f:
         assert f.attrs["stop_reason"] == "blowup" and f.attrs["complete"] == 0
         assert "timeseries" not in f
+
+
+# ---------------------------------------------------------------- how a run ends
+@pytest.fixture(scope="module")
+def gas_file(tmp_path_factory):
+    from synthetic_column import gas_column
+    path = tmp_path_factory.mktemp("gas") / "column.h5"
+    _, meta = gas_column(path)
+    return path, meta
+
+
+def _gas_impact(meta, **kw):
+    """An impactor as heavy as the gas column (the paper's M = column mass), auto cap."""
+    col = meta["config"]["column"]
+    mass = col["bulk_density_kg_m3"] * math.pi * (col["radius_mm"] * 1e-3) ** 2 \
+        * meta["column_top_m"]
+    return dict(TINY_IMPACT, impactor_mass_kg=mass, **dict({"max_time_s": "auto"}, **kw))
+
+
+def test_a_column_without_strength_is_swept_to_zero_velocity_and_the_run_ends(gas_file,
+                                                                             tmp_path):
+    """No contacts, no bonds: the impactor sweeps the grains away down to the floor. The
+    run reaches zero velocity whatever that takes, then ends by the post-zero window or at
+    rest: the grains flying off for ever do not keep it going."""
+    path, meta = gas_file
+    m = imp_mod.impact_job(path, 2.0, MATERIAL, _gas_impact(meta), DEM, tmp_path / "m.json",
+                           tmp_path / "r.h5", tmp_path / "r.xdmf", sample_steps=50)
+    assert m["max_time_auto"] and not m["truncated"]
+    assert m["stop_reason"] in ("rest", "post_zero_window")
+    assert m["eps1"] > 0.6                              # swept most of the way down
+    assert m["time_to_zero_velocity_s"] > 0.5 * m["column_length_mm"] * 1e-3 / 2.0
+    end_after_zero = m["time_end_s"] - m["time_first_contact_s"] - m["time_to_zero_velocity_s"]
+    assert end_after_zero <= m["post_zero_window_s"] + 60 * m["dt_s"]
+    assert m["n_splashed"] > 0.5 * m["n_balls"]         # flying grains did not hold it up
+    # the speed-penetration curve covers the loading up to the zero-velocity instant
+    sp = m["speed_vs_penetration"]
+    assert sp["reaches_zero_velocity"]
+    assert sp["speed_m_s"][0] == pytest.approx(2.0, rel=0.02)
+    assert sp["penetration_mm"][-1] == pytest.approx(m["axial_deformation_mm"], abs=1e-6)
+    assert sp["speed_m_s"][-1] <= 0.05 * 2.0
+    # the slow-speed instant comes before zero velocity, at a smaller strain
+    assert m["time_to_slow_speed_s"] <= m["time_to_zero_velocity_s"]
+    assert m["eps1_slow_speed"] <= m["eps1"]
+
+
+def test_a_strong_bonded_column_makes_the_impactor_bounce_and_ends_at_rest(column_file,
+                                                                          tmp_path):
+    strong = dict(MATERIAL, cb_tenf_N=100.0, cb_shearf_N=100.0)
+    m = imp_mod.impact_job(column_file, 1.0, strong, dict(TINY_IMPACT, max_time_s="auto"),
+                           DEM, tmp_path / "m.json", tmp_path / "r.h5", tmp_path / "r.xdmf",
+                           sample_steps=20)
+    assert m["stop_reason"] == "rest" and not m["truncated"]
+    assert m["impactor_final_vz_m_s"] > 0 and not m["impactor_in_contact_end"]
+    assert m["main_cluster_speed_end_m_s"] < 0.005
+    assert m["eps1"] < 0.02 and m["eps1_residual"] is not None
+    assert m["time_to_zero_velocity_s"] < 1e-3
+
+
+def test_an_explicit_short_cap_gives_a_truncated_run_labelled_as_such(gas_file, tmp_path):
+    path, meta = gas_file
+    m = imp_mod.impact_job(path, 2.0, MATERIAL, _gas_impact(meta, max_time_s=2e-3), DEM,
+                           tmp_path / "m.json", tmp_path / "r.h5", tmp_path / "r.xdmf",
+                           sample_steps=50)
+    assert m["stop_reason"] == "max_time" and m["truncated"] and not m["max_time_auto"]
+    assert m["eps1"] is None and m["eps1_note"].startswith("truncated")
+    assert m["eps1_residual"] is None and "truncated" in m["eps1_residual_note"]
+    sp = m["speed_vs_penetration"]
+    assert not sp["reaches_zero_velocity"] and len(sp["speed_m_s"]) > 10
+    assert sp["speed_m_s"][-1] > 0.1 * 2.0              # cut while still moving down
+
+
+def test_reaching_the_automatic_cap_fails_the_job_and_a_raised_cap_resumes(gas_file, tmp_path,
+                                                                          monkeypatch):
+    """An auto cap too short for the material fails the job, with what to raise; the
+    checkpoint it leaves lets a run with the raised cap go on from there, to the bits of a
+    run that never stopped."""
+    path, meta = gas_file
+    paths = [tmp_path / f for f in ("m.json", "r.h5", "r.xdmf")]
+    ckpt = tmp_path / "run.ckpt.h5"
+    monkeypatch.setattr(imp_mod, "CAP_LENGTH_TIMES", 0.1)
+    monkeypatch.setattr(imp_mod, "CAP_TRANSIT_TIMES", 0.0)
+    with pytest.raises(imp_mod.ImpactCapError, match=r"impact\.max_time_s.*resumes"):
+        imp_mod.impact_job(path, 2.0, MATERIAL, _gas_impact(meta), DEM, *paths,
+                           sample_steps=50, checkpoint_path=ckpt)
+    assert not any(p.exists() for p in paths) and ckpt.exists()
+    resumed = imp_mod.impact_job(path, 2.0, MATERIAL, _gas_impact(meta, max_time_s=1.0), DEM,
+                                 *paths, sample_steps=50, checkpoint_path=ckpt)
+    assert not ckpt.exists()
+    ref = imp_mod.impact_job(path, 2.0, MATERIAL, _gas_impact(meta, max_time_s=1.0), DEM,
+                             *[tmp_path / f"ref_{p.name}" for p in paths], sample_steps=50)
+    for k in ("eps1", "time_to_zero_velocity_s", "steps", "eps1_at_end", "time_end_s"):
+        assert resumed[k] == ref[k], k

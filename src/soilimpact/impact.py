@@ -1,9 +1,9 @@
-"""The impact stage (STUDY §3 step 4 and §4): a rigid tamper dropped on the bonded column.
+"""The impact stage (docs/study.md §3 step 4 and §4): a rigid tamper dropped on the bonded column.
 
 Scenario. The settled, bonded column of the packing stage (``packing/column.h5``: axis
 along z through x = y = 0, floor plane at z = 0, bottom balls fixed, at rest) receives an
 impactor whose bottom face is ``drop_gap`` (50 mm) above the column top, moving down at v0.
-Gravity is zero and local damping off (paper §3.2, STUDY §3). The impactor is
+Gravity is zero and local damping off (paper §3.2, docs/study.md §3). The impactor is
 
 * ``clump`` (paper §3.1): a rigid clump of overlapping pebbles on a regular lattice that
   fills a cylinder of the impactor's radius and thickness, the lattice being the one whose
@@ -49,8 +49,9 @@ from .config import si
 from .dem import BlowUpError, ContactParams, Simulation
 from .dem import energy as en
 from .dem.clump import mass_properties_voxel
+from .dem.contact import ball_ball_stiffness
 from .dem.engine import active_contacts
-from .dem.io import StateFileError, load_state, save_state, write_xdmf
+from .dem.io import StateFileError, load_state, save_state, write_xdmf, xdmf_grid
 from .provenance import file_sha256
 
 log = logging.getLogger("soilimpact.impact")
@@ -65,6 +66,43 @@ REST_FORCE_FRACTION = 1e-2  # ... if its largest unbalanced force also exceeds t
 LATTICES = ("triangular", "square")   # in-plane lattices tried; layers stacked straight
 RUN_FORMAT = "soilimpact-impact-run"
 CHECKPOINT_FORMAT = "impact-checkpoint"
+# The automatic safety cap on simulated time after first contact (impact.max_time_s: auto):
+# a column without strength is swept at a decaying speed (theory.speed_thrown_aside: the
+# crossing takes (e - 1) L0/v0 when the impactor weighs as much as the column), a strong one
+# bounces within a few elastic transit times. Generous on both, so that only a run that has
+# gone wrong reaches it.
+CAP_LENGTH_TIMES = 6.0        # ... this many L0 / v0
+CAP_TRANSIT_TIMES = 50.0      # ... plus this many elastic transit times of the column
+#: defaults of the impact keys a library caller may leave out (config.yaml names them all)
+IMPACT_DEFAULTS = {"max_time_s": "auto", "post_zero_transit_times": 20.0,
+                   "post_zero_loading_fraction": 0.1, "slow_speed_fraction": 0.05,
+                   "frame_interval_s": "auto", "min_frames": 50}
+#: the impact keys that do not change a trajectory (left out of the checkpoint's key, so
+#: that a run stopped at its cap resumes when the cap is raised)
+CAP_KEYS = ("max_time_s",)
+
+
+class ImpactCapError(RuntimeError):
+    """The impactor had not come to zero velocity within the automatic max_time_s: the run
+    went wrong or the cap is too short for this material; the message says what to raise."""
+
+
+def elastic_transit_time_s(radius_m, mass_kg, params, length_m):
+    """Time a long-wavelength elastic wave needs to cross ``length_m`` of the column.
+
+    The wave speed is that of a chain of mean balls joined by their normal contact
+    stiffness, c = d sqrt(kn / m) (d = 2 r_mean): an estimate of the column's fastest
+    signal, used to size time windows (not a measured quantity)."""
+    r = float(np.mean(radius_m))
+    m = float(np.mean(mass_kg))
+    kn, _ = ball_ball_stiffness(r, r, params.emod_Pa, params.ks_over_kn,
+                                params.kn_const_N_m, params.ks_const_N_m)
+    return float(length_m) / (2.0 * r * math.sqrt(kn / m))
+
+
+def auto_max_time_s(length0_m, v0_m_s, transit_s):
+    """impact.max_time_s = auto: CAP_LENGTH_TIMES L0/v0 + CAP_TRANSIT_TIMES transit times."""
+    return CAP_LENGTH_TIMES * length0_m / v0_m_s + CAP_TRANSIT_TIMES * transit_s
 
 
 
@@ -294,6 +332,8 @@ class ImpactRun:
     wall_s: float
     n_rebuilds: int = 0
     lost_bonds: int = 0
+    frames: list = field(default_factory=list)
+    limits: dict = field(default_factory=dict)
 
 
 SERIES_UNITS = {
@@ -312,7 +352,8 @@ class _Recorder:
     """Samples the time series and evaluates the phase's stop condition (a ``stop`` of
     Simulation.run, called every ``check_every`` cycles)."""
 
-    def __init__(self, sim, imp, n_column, length0_m, floor_z, sample_steps):
+    def __init__(self, sim, imp, n_column, length0_m, floor_z, sample_steps, ref_pos,
+                 frame_interval_s="auto", min_frames=50):
         self.sim, self.imp, self.nc = sim, imp, n_column
         self.L0, self.floor_z, self.every = length0_m, floor_z, int(sample_steps)
         self.series = {k: [] for k in SERIES_UNITS}
@@ -322,6 +363,16 @@ class _Recorder:
         self.prev_t = None
         self.contact_gap_m = (measure.CONTACT_GAP_DIAMETERS
                               * measure.mean_diameter(sim.model.radius_m[:n_column]))
+        # frames (run.h5 /frames, ParaView): at a fixed interval, or "auto": every check at
+        # first, and each time 2 min_frames are held every other one is dropped and the
+        # interval doubled, so that min_frames .. 2 min_frames evenly spaced frames cover
+        # the run whatever its length
+        self.ref_pos = ref_pos
+        self.auto_frames = frame_interval_s == "auto"
+        self.min_frames = int(min_frames)
+        self.frame_dt = 0.0 if self.auto_frames else float(frame_interval_s)
+        self.next_frame_t = -math.inf
+        self.frames = []
 
     def record(self, force=False):
         sim, m, imp = self.sim, self.sim.model, self.imp
@@ -361,40 +412,76 @@ class _Recorder:
         for k, name in enumerate(en.NAMES):
             s[f"energy_{name}"].append(float(sim.energy[k]))
         s["energy_balance_total_J"].append(float(en.balance_total(sim.energy)))
+        self.frame(bottom, float(v[2]))
+
+    def frame(self, bottom_z=None, vz=None, force=False):
+        """Keep a frame of every ball now if the frame interval has passed (or force)."""
+        m = self.sim.model
+        if not force and m.time_s < self.next_frame_t:
+            return
+        if self.frames and self.frames[-1]["step"] == m.step:
+            return
+        if bottom_z is None:
+            bottom_z, vz = self.imp.bottom_z(m), float(self.imp.velocity(m)[2])
+        self.frames.append({"time_s": float(m.time_s), "step": int(m.step),
+                            "impactor_bottom_z_m": float(bottom_z), "impactor_vz_m_s": vz,
+                            "pos_m": m.pos_m.astype(np.float32),
+                            "vel_m_s": m.vel_m_s.astype(np.float32),
+                            "displacement_m": (m.pos_m - self.ref_pos).astype(np.float32)})
+        if self.auto_frames and len(self.frames) >= 2 * self.min_frames:
+            self.frames = self.frames[::2]
+            self.frame_dt = max(2.0 * self.frame_dt,
+                                self.frames[1]["time_s"] - self.frames[0]["time_s"])
+        self.next_frame_t = self.frames[-1]["time_s"] + self.frame_dt
 
     def in_contact(self):
         return bool(np.any(self.imp.force(self.sim.model) != 0.0))
 
-    def column_at_rest(self, rest_velocity):
-        """The column is at rest: every free column ball that touches another (gap within
-        the contact tolerance of measure.py, or bonded) is slower than ``rest_velocity``.
-        Balls touching nothing fly at constant velocity without gravity and would never
-        come to rest; they are left out (splashed grains)."""
+    def main_cluster_speed(self):
+        """Fastest free ball of the main cluster (the largest set of column balls joined by
+        bonds or contacts within the contact tolerance of measure.py), m/s. Grains flying
+        apart touch nothing and, without gravity, never come to rest: they are not in it."""
         m, nc = self.sim.model, self.nc
         sel = (m.pair_i < nc) & (m.pair_j < nc)
         pi, pj = m.pair_i[sel], m.pair_j[sel]
         bonded = m.pair_bonded[sel] > 0
         d2 = ((m.pos_m[pj] - m.pos_m[pi]) ** 2).sum(axis=1)
         touch = bonded | (d2 <= (m.radius_m[pi] + m.radius_m[pj] + self.contact_gap_m) ** 2)
-        n_touch = np.bincount(pi[touch], minlength=nc) + np.bincount(pj[touch], minlength=nc)
-        part = (n_touch > 0) & (m.fixed[:nc] == 0)
+        labels, _ = measure.cluster_labels(nc, pi[touch], pj[touch])
+        part = (labels == 0) & (m.fixed[:nc] == 0)
         if not part.any():
-            return True
-        return float(np.linalg.norm(m.vel_m_s[:nc][part], axis=1).max()) < rest_velocity
+            return 0.0
+        return float(np.linalg.norm(m.vel_m_s[:nc][part], axis=1).max())
 
     def state(self):
-        """The recorder's scalars (a checkpoint's JSON part; the series go to extra())."""
+        """The recorder's scalars (a checkpoint's JSON part; the series and frames go to
+        extra())."""
         return {"last_step": self.last_step, "phase": self.phase, "prev_v": self.prev_v,
-                "prev_t": self.prev_t}
+                "prev_t": self.prev_t, "frame_dt": self.frame_dt,
+                "next_frame_t": self.next_frame_t,
+                "frames": [{k: v for k, v in f.items() if not isinstance(v, np.ndarray)}
+                           for f in self.frames]}
 
     def extra(self):
-        return {f"ts__{k}": v for k, v in self.arrays().items()}
+        out = {f"ts__{k}": v for k, v in self.arrays().items()}
+        for i, f in enumerate(self.frames):
+            for k, v in f.items():
+                if isinstance(v, np.ndarray):
+                    out[f"frame__{i}__{k}"] = v
+        return out
 
     def restore(self, state, extra):
         self.last_step, self.phase = state["last_step"], state["phase"]
         self.prev_v, self.prev_t = state["prev_v"], state["prev_t"]
         for k in self.series:
             self.series[k] = extra[f"ts__{k}"].tolist()
+        self.frame_dt, self.next_frame_t = state["frame_dt"], state["next_frame_t"]
+        self.frames = []
+        for i, meta in enumerate(state["frames"]):
+            f = dict(meta)
+            for k in ("pos_m", "vel_m_s", "displacement_m"):
+                f[k] = np.asarray(extra[f"frame__{i}__{k}"], np.float32)
+            self.frames.append(f)
 
     def arrays(self):
         out = {}
@@ -437,14 +524,15 @@ def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=
     nc = int(np.sum(m.body < 0))
     if np.any(m.body[:nc] >= 0):
         raise ValueError("run_impact: the column balls must precede the impactor's pebbles")
-    max_time = float(impact_si["max_time_s"])
-    rest_v = float(impact_si["rest_velocity_m_s"])
+    opts = dict(IMPACT_DEFAULTS, **impact_si)
+    rest_v = float(opts["rest_velocity_m_s"])
 
     if resume is None:
         floor_z = _floor_z(m)
         length0 = measure.column_top(m.pos_m[:nc], m.radius_m[:nc]) - floor_z
         ref_pos = m.pos_m.copy()
-        rec = _Recorder(sim, imp, nc, length0, floor_z, sample_steps)
+        rec = _Recorder(sim, imp, nc, length0, floor_z, sample_steps, ref_pos,
+                        opts["frame_interval_s"], opts["min_frames"])
         snaps = {"initial": snapshot(sim, ref_pos, "initial")}
         events = {"start_s": float(m.time_s), "start_step": int(m.step)}
         wall_before = 0.0
@@ -484,13 +572,23 @@ def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=
         skipped, travel, margin = prog["skipped_s"], prog["travel_m"], prog["margin_m"]
         events, wall_before = prog["events"], prog["run_wall_s"]
         ref_pos, e_start = extra["ref_pos_m"], extra["energy_start_J"]
-        rec = _Recorder(sim, imp, nc, length0, floor_z, sample_steps)
+        rec = _Recorder(sim, imp, nc, length0, floor_z, sample_steps, ref_pos,
+                        opts["frame_interval_s"], opts["min_frames"])
         rec.restore(prog["recorder"], extra)
         snaps = _snapshots_from(prog["snapshots"], extra)
         sim.n_rebuilds, sim.lost_bonds = prog["n_rebuilds"], prog["lost_bonds"]
         cur = {k: prog[k] for k in ("stage", "site", "call_start", "call_max")}
     step0 = events["start_step"]
     pending = [resume is not None]           # the Simulation.run the checkpoint was in
+    # time limits (recomputed from the configuration on resume: a raised cap applies)
+    transit = elastic_transit_time_s(m.radius_m[:nc], m.mass_kg[:nc], sim.params, length0)
+    auto_cap = opts["max_time_s"] == "auto"
+    max_time = (auto_max_time_s(length0, v0_m_s, transit) if auto_cap
+                else float(opts["max_time_s"]))
+    limits = {"max_time_s": max_time, "max_time_auto": auto_cap,
+              "elastic_transit_time_s": transit,
+              "post_zero_transit_times": float(opts["post_zero_transit_times"]),
+              "post_zero_loading_fraction": float(opts["post_zero_loading_fraction"])}
 
     def save(s):
         prog = dict(cur, floor_z=floor_z, length0_m=length0, skipped_s=skipped,
@@ -555,8 +653,8 @@ def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=
         cur["stage"] = "loading"
     t_contact = events["first_contact_s"]
 
-    def run_until(cond, site, label):
-        """Cycle until cond() or max_time after first contact; True if cond() was met."""
+    def run_until(cond, site, label, t_end):
+        """Cycle until cond() or the clock reaches t_end; True if cond() was met."""
         met = [False]
 
         def stop(s):
@@ -564,19 +662,22 @@ def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=
             if cond():
                 met[0] = True
                 return True
-            return s.model.time_s - t_contact >= max_time
+            return s.model.time_s >= t_end
 
         if pending[0]:
             seg(site, None, stop, sample_steps, label)
-        while not met[0] and m.time_s - t_contact < max_time:
-            left = max(int((max_time - (m.time_s - t_contact)) / sim.dt_s), 1)
-            seg(site, left + sample_steps, stop, sample_steps, label)
+        while not met[0] and m.time_s < t_end:
+            # whole check intervals: the checks stay on one grid from the stage's start
+            # whatever t_end is (a run resumed with a raised cap samples as one never cut)
+            left = -(-max(int((t_end - m.time_s) / sim.dt_s), 1) // sample_steps)
+            seg(site, (left + 1) * sample_steps, stop, sample_steps, label)
         return met[0]
 
+    t_cap = t_contact + max_time
     # (2) loading until the impactor's downward velocity reaches zero
     if cur["stage"] == "loading":
         rec.phase = 1
-        if run_until(lambda: imp.velocity(m)[2] >= 0.0, "loading", "impact loading"):
+        if run_until(lambda: imp.velocity(m)[2] >= 0.0, "loading", "impact loading", t_cap):
             rec.record(force=True)
             events.update(zero_velocity_s=float(m.time_s), zero_velocity_step=int(m.step))
             snaps["zero_velocity"] = snapshot(sim, ref_pos, "zero_velocity")
@@ -584,20 +685,49 @@ def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=
                      "bottom %.3f mm above the floor", m.time_s, m.time_s - t_contact,
                      (imp.bottom_z(m) - floor_z) * 1e3)
             cur["stage"] = "rebound"
+        elif auto_cap:
+            vz = float(imp.velocity(m)[2])
+            if checkpointer is not None:      # raising the cap resumes from here
+                cur.update(call_start=int(m.step), call_max=0)
+                save(sim)
+            raise ImpactCapError(
+                f"impact v0 = {v0_m_s:g} m/s: the impactor still moved down at {-vz:.3g} m/s "
+                f"({-vz / v0_m_s:.1%} of v0), {(length0 - (imp.bottom_z(m) - floor_z)) * 1e3:.1f} mm "
+                f"into the {length0 * 1e3:.1f} mm column, when the automatic cap "
+                f"impact.max_time_s = auto ({max_time:.4g} s after first contact: "
+                f"{CAP_LENGTH_TIMES:g} L0/v0 + {CAP_TRANSIT_TIMES:g} elastic transit times) "
+                f"was reached. Set impact.max_time_s to a larger number of seconds (e.g. "
+                f"{2 * max_time:.3g}) and run the job again"
+                + ("; it resumes from its checkpoint." if checkpointer is not None else "."))
         else:
             cur["stage"] = "max_time"
-            log.warning("the impactor did not come to zero velocity within max_time_s = %g s",
-                        max_time)
+            log.warning("explicit cap: the impactor did not come to zero velocity within "
+                        "impact.max_time_s = %g s; the run is truncated (no zero-velocity "
+                        "measures)", max_time)
     if cur["stage"] == "rebound":
-        # (3) on until separated and the column at rest
+        # (3) on until the impactor has separated and the main cluster is at rest, or for a
+        # window bounded by physics: grains in free flight (no gravity) never rest
         rec.phase = 2
-        at_rest = run_until(lambda: not rec.in_contact() and rec.column_at_rest(rest_v),
-                            "rebound", "impact rebound")
-        stop_reason = "rest" if at_rest else "max_time"
+        loading_s = events["zero_velocity_s"] - t_contact
+        window = max(limits["post_zero_transit_times"] * transit,
+                     limits["post_zero_loading_fraction"] * loading_s)
+        limits["post_zero_window_s"] = window
+        t_end = min(events["zero_velocity_s"] + window, t_cap)
+        at_rest = run_until(lambda: not rec.in_contact() and rec.main_cluster_speed() < rest_v,
+                            "rebound", "impact rebound", t_end)
+        if at_rest:
+            stop_reason = "rest"
+        elif m.time_s >= t_cap and t_end == t_cap:
+            stop_reason = "max_time"
+        else:
+            stop_reason = "post_zero_window"
     else:
         stop_reason = "max_time"
     rec.record(force=True)
-    events.update(end_s=float(m.time_s), end_step=int(m.step))
+    rec.frame(force=True)
+    events.update(end_s=float(m.time_s), end_step=int(m.step),
+                  main_cluster_speed_end_m_s=rec.main_cluster_speed(),
+                  impactor_in_contact_end=rec.in_contact())
     snaps["final"] = snapshot(sim, ref_pos, "final")
     log.info("impact stage ended (%s) at t = %.6g s, %d steps", stop_reason, m.time_s,
              m.step - step0)
@@ -606,7 +736,8 @@ def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=
                      length0_m=float(length0), floor_z=floor_z, free_flight_skipped_s=skipped,
                      stop_reason=stop_reason, steps=int(m.step - step0), dt_s=float(sim.dt_s),
                      wall_s=wall_before + time.perf_counter() - t_wall,
-                     n_rebuilds=sim.n_rebuilds, lost_bonds=sim.lost_bonds)
+                     n_rebuilds=sim.n_rebuilds, lost_bonds=sim.lost_bonds,
+                     frames=rec.frames, limits=limits)
 
 
 def _snapshots_from(meta, extra):
@@ -639,8 +770,17 @@ def _profile_mm(profile):
     return {"z_mm": [_mm(v) for v in z], "d_mm": [_mm(v) for v in d]}
 
 
-def impact_metrics(run, imp, v0_m_s, slab_m=None):
-    """The metrics of STUDY §4 from an ImpactRun (definitions: measure.DEFINITIONS)."""
+#: what each stop_reason of metrics.json means
+STOP_REASONS = {
+    "rest": "after zero velocity the impactor separated and the main cluster came to rest",
+    "post_zero_window": "the post-zero window ended (impactor still touching or the main "
+                        "cluster still moving); the residual state is that instant's",
+    "max_time": "truncated at an explicit impact.max_time_s: measures past it are null",
+}
+
+
+def impact_metrics(run, imp, v0_m_s, slab_m=None, slow_fraction=IMPACT_DEFAULTS["slow_speed_fraction"]):
+    """The metrics of docs/study.md §4 from an ImpactRun (definitions: measure.DEFINITIONS)."""
     nc = run.n_column
     s = run.series
     snaps = run.snapshots
@@ -656,8 +796,13 @@ def impact_metrics(run, imp, v0_m_s, slab_m=None):
            "n_balls": int(nc), "column_length_mm": _mm(L0), "slab_mm": _mm(slab_m),
            "contact_gap_mm": _mm(gap), "d0_mm": _mm(d0),
            "main_cluster_fraction_initial": initial["main_fraction"],
-           "stop_reason": run.stop_reason}
-    notes = {"d0_mm": initial["end"]["note"]}
+           "stop_reason": run.stop_reason,
+           "truncated": run.stop_reason == "max_time"}
+    out.update(run.limits)
+    notes = {"d0_mm": initial["end"]["note"],
+             "stop_reason": STOP_REASONS.get(run.stop_reason, run.stop_reason)}
+    i_fc = int(np.flatnonzero(s["step"] == run.events["first_contact_step"])[0])
+    height = s["impactor_bottom_z_m"] - run.floor_z
 
     # zero-velocity instant
     zv = snaps.get("zero_velocity")
@@ -683,13 +828,11 @@ def impact_metrics(run, imp, v0_m_s, slab_m=None):
         out["main_cluster_fraction_zero_velocity"] = st["main_fraction"]
         out["time_to_zero_velocity_s"] = float(run.events["zero_velocity_s"]
                                                - run.events["first_contact_s"])
-        i_fc = int(np.flatnonzero(s["step"] == run.events["first_contact_step"])[0])
-        pen, spd = measure.speed_vs_penetration(L0, s["impactor_bottom_z_m"] - run.floor_z,
-                                                s["impactor_vz_m_s"], i_fc, i_zv + 1)
-        out["speed_vs_penetration"] = {"penetration_mm": [_mm(p) for p in pen],
-                                       "speed_m_s": spd}
+        i_stop = i_zv + 1
     else:
-        why = "the impactor did not reach zero velocity within impact.max_time_s"
+        why = ("truncated: the impactor did not reach zero velocity within the explicit "
+               f"impact.max_time_s = {run.limits.get('max_time_s', float('nan')):g} s "
+               "(set it to auto for the full run)")
         for k in ("eps1", "axial_deformation_mm", "length_zero_velocity_mm", "d_mm",
                   "d0_over_d", "time_to_zero_velocity_s", "n_splashed_zero_velocity",
                   "main_cluster_fraction_zero_velocity"):
@@ -697,7 +840,27 @@ def impact_metrics(run, imp, v0_m_s, slab_m=None):
             notes[k] = why
         out["d_method"] = None
         out["mushroom_profile"] = {"z_mm": [], "d_mm": []}
-        out["speed_vs_penetration"] = {"penetration_mm": [], "speed_m_s": []}
+        i_stop = None
+    # the impactor's speed against its penetration over the whole loading (to the end of a
+    # truncated run)
+    pen, spd = measure.speed_vs_penetration(L0, height, s["impactor_vz_m_s"], i_fc, i_stop)
+    out["speed_vs_penetration"] = {"penetration_mm": [_mm(p) for p in pen], "speed_m_s": spd,
+                                   "reaches_zero_velocity": zv is not None}
+    # the first instant the speed falls below slow_speed_fraction v0: what the final creep
+    # through the last grain layers costs in time and changes in strain
+    out["slow_speed_fraction"] = float(slow_fraction)
+    slow = measure.first_below(s["time_s"], -s["impactor_vz_m_s"], slow_fraction * v0_m_s,
+                               start=i_fc)
+    if slow is None:
+        for k in ("time_to_slow_speed_s", "penetration_slow_speed_mm", "eps1_slow_speed"):
+            out[k] = None
+            notes[k] = "the impactor's speed never fell below slow_speed_fraction x v0"
+    else:
+        i_slow, t_slow = slow
+        L_slow = float(height[i_slow])
+        out["time_to_slow_speed_s"] = float(t_slow - run.events["first_contact_s"])
+        out["penetration_slow_speed_mm"] = _mm(L0 - L_slow)
+        out["eps1_slow_speed"] = measure.axial_strain(L0, L_slow)
     notes.setdefault("eps1", None)
     notes.setdefault("time_to_zero_velocity_s", None)
 
@@ -705,18 +868,20 @@ def impact_metrics(run, imp, v0_m_s, slab_m=None):
     pos, r, mass, bonds = _column_state(snaps["final"], nc)
     fin = measure.measure_state(pos, r, mass, bonds, slab_m=slab_m, floor_z=run.floor_z,
                                 contact_gap_m=gap)
-    still = run.stop_reason != "rest"
+    still = run.stop_reason not in ("rest", "post_zero_window")
     L_res = fin["length_m"]
     # the same measures at the last instant of the run, whatever the run's end
     out["eps1_at_end"] = measure.axial_strain(L0, L_res)
     out["d0_over_d_at_end"] = measure.ratio(d0, fin["end"]["d_m"])
     notes["eps1_at_end"] = fin["length_note"]
     notes["d0_over_d_at_end"] = fin["end"]["note"] or notes["d0_mm"]
+    out["main_cluster_speed_end_m_s"] = run.events.get("main_cluster_speed_end_m_s")
+    out["impactor_in_contact_end"] = run.events.get("impactor_in_contact_end")
     if still:
         # a run stopped at max_time_s has no residual state (the impactor may still be
         # driving into the column): residual measures are undefined, not that instant's
-        res_note = ("the run ended at impact.max_time_s before the impactor separated and "
-                    "the column came to rest: no residual state (see *_at_end)")
+        res_note = ("truncated: the run ended at impact.max_time_s before the impactor "
+                    "separated and the column came to rest: no residual state (see *_at_end)")
         for k in ("eps1_residual", "axial_deformation_residual_mm", "d_residual_mm",
                   "d0_over_d_residual"):
             out[k] = None
@@ -729,6 +894,13 @@ def impact_metrics(run, imp, v0_m_s, slab_m=None):
         out["d_residual_mm"] = _mm(fin["end"]["d_m"])
         out["d0_over_d_residual"] = out["d0_over_d_at_end"]
         notes["d0_over_d_residual"] = notes["d0_over_d_at_end"]
+        if run.stop_reason == "post_zero_window":
+            moving = (f"residual state at the end of the post-zero window "
+                      f"({run.limits.get('post_zero_window_s', float('nan')):.3g} s after zero "
+                      f"velocity); the main cluster's fastest ball still moved at "
+                      f"{out['main_cluster_speed_end_m_s']:.3g} m/s")
+            for k in ("eps1_residual", "d0_over_d_residual"):
+                notes[k] = "; ".join(x for x in (notes.get(k), moving) if x)
     out["mushroom_profile_residual"] = _profile_mm(fin["profile"])
     out["n_splashed"] = fin["n_splashed"]
     out["splashed_mass_fraction"] = fin["splashed_mass_fraction"]
@@ -889,7 +1061,48 @@ def write_run(path, run, attrs):
             for k, v in snap.items():
                 if isinstance(v, np.ndarray):
                     h.create_dataset(k, data=v).attrs["unit"] = _unit(k)
+        if run.frames:
+            _write_frames(f, run)
         f.attrs["complete"] = 1
+
+
+FRAME_SCALARS = ("time_s", "step", "impactor_bottom_z_m", "impactor_vz_m_s")
+
+
+def _write_frames(f, run):
+    """/frames: per-run constants, one index array per scalar, and /frames/<kkkk>/ groups
+    of every ball's pos_m, vel_m_s, displacement_m (float32: ParaView and animations)."""
+    g = f.create_group("frames")
+    first = run.snapshots["initial"]
+    g.attrs.update(n_column=run.n_column, floor_z_m=run.floor_z, length0_m=run.length0_m,
+                   units="SI; displacement since the start of the impact stage")
+    for k in ("ball_id", "radius_m", "body"):
+        g.create_dataset(k, data=first[k]).attrs["unit"] = _unit(k)
+    for k in FRAME_SCALARS:
+        g.create_dataset(k, data=np.array([fr[k] for fr in run.frames])).attrs["unit"] = \
+            SERIES_UNITS.get(k, _unit(k))
+    for i, fr in enumerate(run.frames):
+        h = g.create_group(f"{i:04d}")
+        h.attrs["time_s"], h.attrs["step"] = fr["time_s"], fr["step"]
+        for k in ("pos_m", "vel_m_s", "displacement_m"):
+            h.create_dataset(k, data=fr[k]).attrs["unit"] = _unit(k)
+
+
+def xdmf_grids(run):
+    """The grids of run.xdmf: every frame and the named snapshots, in time order (a frame
+    at a snapshot's instant is left out: the snapshot holds the same state)."""
+    snap_steps = {(snap["step"], snap["time_s"]) for snap in run.snapshots.values()}
+    grids = [(snap["time_s"], snap["step"],
+              xdmf_grid(label, snap["time_s"], snap["radius_m"].shape[0],
+                        f"/snapshots/{label}"))
+             for label, snap in run.snapshots.items()]
+    shared = {"radius_m": "/frames/radius_m", "ball_id": "/frames/ball_id"}
+    grids += [(fr["time_s"], fr["step"],
+               xdmf_grid(f"frame_{i:04d}", fr["time_s"], fr["pos_m"].shape[0],
+                         f"/frames/{i:04d}", shared))
+              for i, fr in enumerate(run.frames)
+              if (fr["step"], fr["time_s"]) not in snap_steps]
+    return [g for _, _, g in sorted(grids, key=lambda x: (x[0], x[1]))]
 
 
 #: the measures a blown-up run cannot give (all null, with the reason)
@@ -981,8 +1194,10 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
     imp = add_impactor(model, imp_cfg, top, v0_m_s, fric=mat["fric"], axis_xy=axis_xy)
     ck = resume = None
     if checkpoint_path:
+        trajectory = dict(sections, impact={k: v for k, v in impact.items()
+                                            if k not in CAP_KEYS})
         ck = ImpactCheckpointer(checkpoint_path, dem_si["checkpoint_interval_steps"],
-                                {"sections": sections, "v0_m_s": float(v0_m_s),
+                                {"sections": trajectory, "v0_m_s": float(v0_m_s),
                                  "sample_steps": int(sample_steps),
                                  "clearance_m": float(clearance_m),
                                  "axis_xy": [float(a) for a in axis_xy],
@@ -997,6 +1212,7 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
     if resume is None:
         sim = Simulation(model, ContactParams.from_config(mat), gravity_m_s2=(0.0, 0.0, 0.0),
                          local_damping=0.0, timestep_safety=dem_si["timestep_safety"],
+                         steps_per_contact=dem_si.get("steps_per_contact", 20),
                          skin_m=dem_si["verlet_skin_m"],
                          max_overlap_fraction=dem_si["max_overlap_fraction"])
         if imp.shape == "clump":
@@ -1017,7 +1233,8 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
         if ck is not None:
             ck.remove()
         return metrics
-    metrics = impact_metrics(run, imp, v0_m_s)
+    metrics = impact_metrics(run, imp, v0_m_s,
+                             slow_fraction=dict(IMPACT_DEFAULTS, **imp_cfg)["slow_speed_fraction"])
     metrics["d0_packing_mm"] = _mm(meta.get("d0_m"))
     effective = dict(col_cfg)
     effective.update(sections)
@@ -1028,9 +1245,7 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
              "impactor": imp.describe(), "sample_steps": int(sample_steps),
              "skip_clearance_m": float(clearance_m), "impactor_axis_xy_m": list(axis_xy)}
     write_run(run_path, run, attrs)
-    groups = [(label, snap["time_s"], int(snap["radius_m"].shape[0]), f"/snapshots/{label}")
-              for label, snap in run.snapshots.items()]
-    write_xdmf(os.fspath(run_path), os.fspath(xdmf_path), groups)
+    write_xdmf(os.fspath(run_path), os.fspath(xdmf_path), xdmf_grids(run))
     metrics["wall_s"] = time.perf_counter() - t0
     metrics["code_version"] = code_version
     metrics["seed"] = meta.get("seed")

@@ -1,4 +1,4 @@
-"""Measurements of the impact (STUDY §4) on plain arrays: pure functions, SI units.
+"""Measurements of the impact (docs/study.md §4) on plain arrays: pure functions, SI units.
 
 Every function takes arrays (ball centres ``pos`` (n, 3), radii, masses, pairs, time
 series) and returns numbers; none touches a Simulation, so the same code measures a live
@@ -31,7 +31,7 @@ Definitions (also one line each in ``DEFINITIONS``, copied into metrics.json):
 * outer diameter of a set of balls: d = 2 max(rho + r), rho = sqrt(x^2 + y^2) the radial
   distance of a centre from the column axis. d0 is the same measure on the initial sample.
 * end diameter d: outer diameter of the main-cluster balls of the top slab of the main
-  cluster. STUDY §4's rule when that is not meaningful: if the main cluster holds less than
+  cluster. docs/study.md §4's rule when that is not meaningful: if the main cluster holds less than
   ``MAIN_FRACTION_MIN`` of the column balls (the column broke up, most balls detached) or
   does not reach the impactor (its top lies more than a slab below the impactor face), d is
   taken over all column balls at the impacted end, i.e. with centres within a slab below
@@ -57,7 +57,7 @@ from numba import njit
 from .dem import energy as _energy
 
 MAIN_FRACTION_MIN = 0.5      # below this the column "broke up / most balls detached"
-SLAB_DIAMETERS = 2.0         # top slab thickness in mean ball diameters (STUDY §4)
+SLAB_DIAMETERS = 2.0         # top slab thickness in mean ball diameters (docs/study.md §4)
 CONTACT_GAP_DIAMETERS = 0.01  # balls closer than this (in mean diameters) are in contact
 
 DEFINITIONS = {
@@ -69,18 +69,20 @@ DEFINITIONS = {
                    "last instant of the run, whatever ended it",
     "d0_over_d_at_end": "d0 / d at the last instant of the run, whatever ended it",
     "eps1_residual": "(L0 - L_res)/L0, L_res = top of the main cluster above the floor in the "
-                     "residual state (impactor separated, column at rest); undefined when the run "
-                     "ended at max_time_s first",
+                     "residual state: the impactor separated and the main cluster at rest, or "
+                     "the end of the post-zero window (stop_reason says which); undefined for "
+                     "a run truncated at an explicit max_time_s",
     "axial_deformation_mm": "L0 - L at the zero-velocity instant, mm",
     "axial_deformation_residual_mm": "L0 - L_res in the final state, mm",
     "d0_mm": "initial end diameter: 2 max(rho + r) over the main-cluster balls of the top slab "
              "(two mean ball diameters below the column top) of the initial sample, mm",
-    "d_mm": "end diameter at the zero-velocity instant, the same measure (STUDY §4 fallback to "
-            "the balls at the impacted end if the column broke up: see d_method), mm",
+    "d_mm": "end diameter at the zero-velocity instant, the same measure (docs/study.md §4 "
+            "fallback to the balls at the impacted end if the column broke up: see d_method), mm",
     "d_residual_mm": "end diameter in the final state, same measure, mm",
     "d0_over_d": "d0 / d at the zero-velocity instant (Eq. 17's d0/d)",
     "d0_over_d_residual": "d0 / d_residual in the final state",
-    "d_method": "main_cluster (top slab of the main cluster) or impacted_end (STUDY §4 rule)",
+    "d_method": "main_cluster (top slab of the main cluster) or impacted_end "
+                "(docs/study.md §4 rule)",
     "mushroom_profile": "outer diameter d(z) of the main cluster in slabs of two mean ball "
                         "diameters from the column top down, at the zero-velocity instant; "
                         "z_mm = slab centre above the floor",
@@ -105,10 +107,30 @@ DEFINITIONS = {
     "wall_s": "wall-clock seconds of the impact stage (set-up, run and measurement)",
     "free_flight_skipped_s": "simulated time of force-free flight advanced analytically",
     "speed_vs_penetration": "impactor speed against penetration depth L0 - (lowest impactor "
-                            "point above the floor), from first contact to zero velocity",
-    "stop_reason": "why the run ended: rest (impactor separated and every column ball that "
-                   "touches another slower than impact.rest_velocity_m_s) or max_time "
-                   "(impact.max_time_s after first contact)",
+                            "point above the floor), from first contact to zero velocity "
+                            "(to the end of a truncated run)",
+    "stop_reason": "why the run ended: rest (after zero velocity the impactor separated and "
+                   "the main cluster's fastest free ball is slower than "
+                   "impact.rest_velocity_m_s), post_zero_window (the window after zero "
+                   "velocity, post_zero_window_s, ended first) or max_time (truncated at an "
+                   "explicit impact.max_time_s)",
+    "truncated": "true when the run stopped at an explicit impact.max_time_s before its end",
+    "max_time_s": "the safety cap on simulated time after first contact that applied, s",
+    "max_time_auto": "true when max_time_s was derived (6 L0/v0 + 50 elastic transit times)",
+    "elastic_transit_time_s": "L0 / c, c = d sqrt(kn/m) of a chain of mean balls: the "
+                              "column's elastic transit time (an estimate), s",
+    "post_zero_transit_times": "the post-zero window in elastic transit times (config)",
+    "post_zero_loading_fraction": "the post-zero window as a fraction of the loading time",
+    "post_zero_window_s": "max(post_zero_transit_times x transit, post_zero_loading_fraction x "
+                          "time_to_zero_velocity_s): the longest the run goes on after zero "
+                          "velocity, s",
+    "main_cluster_speed_end_m_s": "fastest free ball of the main cluster at the end, m/s",
+    "impactor_in_contact_end": "whether the impactor still touched a ball at the end",
+    "slow_speed_fraction": "the fraction of v0 of the slow-speed instant (config)",
+    "time_to_slow_speed_s": "first contact to the first sample at which the impactor's "
+                            "speed is below slow_speed_fraction x v0, s",
+    "penetration_slow_speed_mm": "L0 - L at the slow-speed instant, mm",
+    "eps1_slow_speed": "(L0 - L)/L0 at the slow-speed instant (eps1's definition there)",
     "contact_gap_mm": "two balls are in contact (for the clusters) when their gap is at most "
                       "this (1 % of a mean ball diameter) or they are bonded, mm",
     "main_cluster_fraction_initial": "balls of the main cluster / column balls, initial "
@@ -312,7 +334,7 @@ def axial_strain(length0_m, length_m):
 
 def end_diameter(pos, radius, in_main, slab_m, impactor_face_z=None, impactor_radius_m=None,
                  min_main_fraction=MAIN_FRACTION_MIN, axis_xy=(0.0, 0.0)):
-    """End diameter d with STUDY §4's fallback (see the module docstring).
+    """End diameter d with docs/study.md §4's fallback (see the module docstring).
 
     Returns a dict: d_m (None if undefined), method ('main_cluster' | 'impacted_end' |
     None), note (None or the reason for a fallback / None value), n_balls (balls measured),
@@ -347,7 +369,7 @@ def end_diameter(pos, radius, in_main, slab_m, impactor_face_z=None, impactor_ra
                 "note": reason + "; and no ball lies at the impacted end"}
     return {"d_m": outer_diameter(pos, radius, sel, axis_xy), "method": "impacted_end",
             "n_balls": int(sel.sum()), "top_m": float(impactor_face_z),
-            "note": reason + "; d taken over all balls at the impacted end (STUDY §4)"}
+            "note": reason + "; d taken over all balls at the impacted end (docs/study.md §4)"}
 
 
 def mushroom_profile(pos, radius, mask, slab_m, top_z, floor_z=0.0, axis_xy=(0.0, 0.0)):
@@ -429,6 +451,22 @@ def speed_vs_penetration(length0_m, bottom_height_m, vz_m_s, start=0, stop=None,
         idx = np.unique(np.linspace(0, h.size - 1, max_points).round().astype(int))
         h, v = h[idx], v[idx]
     return [float(x) for x in (length0_m - h)], [float(x) for x in v]
+
+
+def first_below(time_s, values, threshold, start=0):
+    """(index, time) of the first sample at or after ``start`` whose value is below
+    ``threshold``, the time interpolated linearly between it and the sample before; None
+    if no sample is."""
+    v = np.asarray(values, np.float64)
+    t = np.asarray(time_s, np.float64)
+    hit = np.flatnonzero(v[start:] < threshold)
+    if hit.size == 0:
+        return None
+    i = int(start + hit[0])
+    if i == 0 or v[i - 1] == v[i]:
+        return i, float(t[i])
+    w = (v[i - 1] - threshold) / (v[i - 1] - v[i])
+    return i, float(t[i - 1] + w * (t[i] - t[i - 1]))
 
 
 def energy_balance_error(energy_end, energy_start):

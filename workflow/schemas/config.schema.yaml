@@ -5,7 +5,7 @@
 # every level: a misspelt key must fail loudly, not fall back to a silent default.
 # (Both validators would fill a `default` of an optional key; there are none today.)
 # Each description gives the unit and where the value comes from: "paper" is Jianqiu et
-# al. (2024) Front. Mater. 11:1401018, "STUDY" is the shared STUDY.md.
+# al. (2024) Front. Mater. 11:1401018, "docs/study.md" is the study definition in this repository.
 # Checks that JSON schema cannot express (ball size against the mould, unique velocities,
 # an existing source file, ...) are in soilimpact.config.check_consistency.
 
@@ -24,7 +24,7 @@ $defs:
 
 properties:
   outdir:
-    description: Folder (relative to the working directory) under which every output of STUDY §5 is written.
+    description: Folder (relative to the working directory) under which every output of docs/study.md §5 is written.
     type: string
     minLength: 1
   seed:
@@ -42,7 +42,7 @@ properties:
       $ref: "#/$defs/positive_number"
 
   theory:
-    description: Parameters of the closed forms Eq. 12 and Eq. 17 (paper §2), in both conventions (STUDY §1).
+    description: Parameters of the closed forms Eq. 12 and Eq. 17 (paper §2), in both conventions (docs/study.md §1).
     type: object
     additionalProperties: false
     required: [paper_a, paper_b, paper_rho, si_a_per_Pa, si_b_per_Pa, si_rho_kg_m3, curve_v_max_m_s]
@@ -57,10 +57,10 @@ properties:
         description: Density as printed in paper §2.3 ("1.8 g/mm^3"), used as the bare number 1.8 (paper convention); > 0.
         $ref: "#/$defs/positive_number"
       si_a_per_Pa:
-        description: Duncan-Chang a = 1/E_i in 1/Pa (0.11 MPa^-1 = 1.1e-7 Pa^-1), consistent SI reading of Eq. 7 (STUDY §1); > 0.
+        description: Duncan-Chang a = 1/E_i in 1/Pa (0.11 MPa^-1 = 1.1e-7 Pa^-1), consistent SI reading of Eq. 7 (docs/study.md §1); > 0.
         $ref: "#/$defs/positive_number"
       si_b_per_Pa:
-        description: Duncan-Chang b = 1/(sigma1-sigma3)_ult in 1/Pa (0.17 MPa^-1 = 1.7e-7 Pa^-1), consistent SI reading (STUDY §1); >= 0.
+        description: Duncan-Chang b = 1/(sigma1-sigma3)_ult in 1/Pa (0.17 MPa^-1 = 1.7e-7 Pa^-1), consistent SI reading (docs/study.md §1); >= 0.
         $ref: "#/$defs/nonnegative_number"
       si_rho_kg_m3:
         description: Bulk density in kg/m^3 for the SI reading of Eqs. 12 and 17 (paper Table 2, 1800); > 0.
@@ -70,7 +70,7 @@ properties:
         $ref: "#/$defs/positive_number"
 
   column:
-    description: The soil sample (paper Table 2, §3.1; STUDY §2).
+    description: The soil sample (paper Table 2, §3.1; docs/study.md §2).
     type: object
     additionalProperties: false
     required: [length_mm, radius_mm, bulk_density_kg_m3, n_balls, generation_porosity,
@@ -94,22 +94,22 @@ properties:
         description: Porosity of each freshly generated, still overlapping layer, dimensionless in (0, 1) (paper Table 2, 0.30; PFC `ball distribute porosity`).
         $ref: "#/$defs/porosity"
       relaxed_porosity_guess:
-        description: Porosity assumed for the relaxed packing when sizing the radii so the balls fill the mould, dimensionless in (0, 1) (STUDY §2, 0.38).
+        description: Porosity assumed for the relaxed packing when sizing the radii so the balls fill the mould, dimensionless in (0, 1) (docs/study.md §2, 0.38).
         $ref: "#/$defs/porosity"
       radius_ratio:
-        description: r_max / r_min, radii uniform in [r_min, radius_ratio * r_min], dimensionless >= 1 (STUDY §2, 1.3).
+        description: r_max / r_min, radii uniform in [r_min, radius_ratio * r_min], dimensionless >= 1 (docs/study.md §2, 1.3).
         type: number
         minimum: 1
       n_layers:
         description: Number of layers of the under-compaction packing, integer (paper §3.1, 5).
         $ref: "#/$defs/positive_integer"
       undercompaction_first:
-        description: Under-compaction U_1 of the first (bottom) layer, fraction in [0, 1) (Ladd 1978; STUDY §3).
+        description: Under-compaction U_1 of the first (bottom) layer, fraction in [0, 1) (Ladd 1978; docs/study.md §3).
         type: number
         minimum: 0
         exclusiveMaximum: 1
       undercompaction_last:
-        description: Under-compaction U_N of the last (top) layer, fraction in [0, 1) (Ladd 1978; STUDY §3).
+        description: Under-compaction U_N of the last (top) layer, fraction in [0, 1) (Ladd 1978; docs/study.md §3).
         type: number
         minimum: 0
         exclusiveMaximum: 1
@@ -120,14 +120,14 @@ properties:
         description: The platen stops short of its target when the layer pushes back with this mean pressure, Pa (not in the paper); > 0.
         $ref: "#/$defs/positive_number"
       source:
-        description: Where the packing comes from, "generate" (layered under-compaction, STUDY §3) or "file" (import `x y z r` in metres).
+        description: Where the packing comes from, "generate" (layered under-compaction, docs/study.md §3) or "file" (import `x y z r` in metres).
         enum: [generate, file]
       source_file:
         description: Path of the packing to import when source is "file" (must exist then); ignored, usually "", otherwise.
         type: string
 
   material:
-    description: Contact model, paper Table 3 read in PFC3D semantics (linear contact bond with dashpots; STUDY §2).
+    description: Contact model, paper Table 3 read in PFC3D semantics (linear contact bond with dashpots; docs/study.md §2).
     type: object
     additionalProperties: false
     required: [emod_Pa, kratio, kratio_definition, fric, wall_fric, dp_nratio, dp_sratio,
@@ -140,7 +140,7 @@ properties:
         description: Normal-to-shear stiffness ratio, dimensionless > 0 (paper Table 3, 0.01); see kratio_definition.
         $ref: "#/$defs/positive_number"
       kratio_definition:
-        description: How kratio is read, "kn_over_ks" (PFC, so ks = kn/kratio) or "ks_over_kn" (STUDY §2).
+        description: How kratio is read, "kn_over_ks" (PFC, so ks = kn/kratio) or "ks_over_kn" (docs/study.md §2).
         enum: [kn_over_ks, ks_over_kn]
       fric:
         description: Friction coefficient ball-ball and ball-pebble, dimensionless >= 0 (paper Table 3, 0.02).
@@ -155,7 +155,7 @@ properties:
         description: Shear critical damping ratio of the dashpot, dimensionless >= 0 (paper Table 3 dps, 0.01).
         $ref: "#/$defs/nonnegative_number"
       dp_mode:
-        description: PFC dashpot mode, integer 0-3 (0 = full dashpots, always active; STUDY §2).
+        description: PFC dashpot mode, integer 0-3 (0 = full dashpots, always active; docs/study.md §2).
         type: integer
         enum: [0, 1, 2, 3]
       cb_tenf_N:
@@ -165,7 +165,7 @@ properties:
         description: Contact bond shear strength in N (paper Table 3 cbshearf, 0); >= 0, 0 read per cb_shearf_zero_means.
         $ref: "#/$defs/nonnegative_number"
       cb_shearf_zero_means:
-        description: Reading of cb_shearf_N = 0, "no_strength" (PFC, any shear force breaks the bond) or "no_limit" (STUDY §2).
+        description: Reading of cb_shearf_N = 0, "no_strength" (PFC, any shear force breaks the bond) or "no_limit" (docs/study.md §2).
         enum: [no_strength, no_limit]
       bond_gap_mm:
         description: Bonds are installed at contacts whose gap is at most this, in mm (PFC default 0); >= 0.
@@ -175,13 +175,17 @@ properties:
     description: Numerical controls of the DEM engine (not in the paper).
     type: object
     additionalProperties: false
-    required: [timestep_safety, verlet_skin_mm, checkpoint_interval_steps, progress_interval_s, max_overlap_fraction]
+    required: [timestep_safety, steps_per_contact, verlet_skin_mm, checkpoint_interval_steps, progress_interval_s, max_overlap_fraction]
     properties:
       timestep_safety:
         description: Safety factor of the time step dt = safety * min sqrt(m/k), dimensionless in (0, 1].
         type: number
         exclusiveMinimum: 0
         maximum: 1
+      steps_per_contact:
+        description: The time step also resolves every contact it may integrate, dt <= t_c / this, t_c the shortest damped normal contact duration pi / (w0 sqrt(1 - beta^2)) over the neighbour-list pairs and the balls against a wall; dimensionless, >= 1.
+        type: number
+        minimum: 1
       verlet_skin_mm:
         description: Verlet neighbour-list skin in mm; the list is rebuilt once a ball has moved skin/2; > 0.
         $ref: "#/$defs/positive_number"
@@ -198,7 +202,7 @@ properties:
         maximum: 1
 
   settling:
-    description: Protocol steps 2 and 3, gravity settling and release (paper §3.1; STUDY §3).
+    description: Protocol steps 2 and 3, gravity settling and release (paper §3.1; docs/study.md §3).
     type: object
     additionalProperties: false
     required: [gravity_m_s2, local_damping, aratio_target, max_steps, rest_steps, rest_velocity_m_s]
@@ -207,12 +211,12 @@ properties:
         description: Gravitational acceleration during settling in m/s^2 (9.81); > 0.
         $ref: "#/$defs/positive_number"
       local_damping:
-        description: PFC local (non-viscous) damping coefficient of the quasi-static stages only, dimensionless in [0, 1) (STUDY §3, 0.7).
+        description: PFC local (non-viscous) damping coefficient of the quasi-static stages only, dimensionless in [0, 1) (docs/study.md §3, 0.7).
         type: number
         minimum: 0
         exclusiveMaximum: 1
       aratio_target:
-        description: Target mean unbalanced-force ratio, dimensionless > 0 (PFC `solve aratio`; the paper's "1e-5 N"; STUDY §3).
+        description: Target mean unbalanced-force ratio, dimensionless > 0 (PFC `solve aratio`; the paper's "1e-5 N"; docs/study.md §3).
         $ref: "#/$defs/positive_number"
       max_steps:
         description: Settling steps allowed before the run stops with an error, integer >= 1.
@@ -226,11 +230,13 @@ properties:
         $ref: "#/$defs/positive_number"
 
   impact:
-    description: Protocol step 4, the impact (paper §3.2, Table 2; STUDY §3).
+    description: Protocol step 4, the impact (paper §3.2, Table 2; docs/study.md §3).
     type: object
     additionalProperties: false
     required: [impactor_shape, impactor_radius_mm, impactor_thickness_mm, impactor_mass_kg,
-               impactor_n_pebbles, drop_gap_mm, free_flight_skip, max_time_s, rest_velocity_m_s]
+               impactor_n_pebbles, drop_gap_mm, free_flight_skip, max_time_s, rest_velocity_m_s,
+               post_zero_transit_times, post_zero_loading_fraction, slow_speed_fraction,
+               frame_interval_s, min_frames]
     properties:
       impactor_shape:
         description: Impactor model, "clump" of overlapping pebbles (paper §3.1) or "flat" exact rigid disc face.
@@ -254,11 +260,38 @@ properties:
         description: If true, the force-free flight is advanced analytically to 1 mm above contact (saves steps, same result).
         type: boolean
       max_time_s:
-        description: Hard limit of simulated time after first contact in s; > 0.
-        $ref: "#/$defs/positive_number"
+        description: >-
+          Safety cap on simulated time after first contact, s. "auto" (default) derives it from
+          the physics (soilimpact.impact.auto_max_time_s: 6 L0/v0 + 50 elastic transit times of
+          the column) and a run that reaches it fails with a message saying what to raise; a
+          number > 0 is an explicit cap: the run stops there and its outputs say so (truncated,
+          a quick look).
+        oneOf:
+          - {const: auto}
+          - $ref: "#/$defs/positive_number"
       rest_velocity_m_s:
-        description: The column counts as at rest when its fastest ball is slower than this, in m/s; > 0.
+        description: The main cluster counts as at rest when its fastest free ball is slower than this, in m/s; > 0.
         $ref: "#/$defs/positive_number"
+      post_zero_transit_times:
+        description: After the zero-velocity instant the run goes on until the impactor has separated and the main cluster is at rest, or at most for a window of the larger of this many elastic transit times of the column and post_zero_loading_fraction of the loading time; > 0.
+        $ref: "#/$defs/positive_number"
+      post_zero_loading_fraction:
+        description: See post_zero_transit_times; the window's share of the loading time (first contact to zero velocity); >= 0.
+        $ref: "#/$defs/nonnegative_number"
+      slow_speed_fraction:
+        description: The instant the impactor's speed first falls below this fraction of v0 is recorded beside the zero-velocity instant (time, penetration, eps1), to show what the final creep costs and changes; in (0, 1).
+        type: number
+        exclusiveMinimum: 0
+        exclusiveMaximum: 1
+      frame_interval_s:
+        description: Simulated time between frames (positions, velocities, displacement of every ball) in run.h5 / run.xdmf, s; "auto" keeps between min_frames and 2 min_frames evenly spaced frames over the whole run.
+        oneOf:
+          - {const: auto}
+          - $ref: "#/$defs/positive_number"
+      min_frames:
+        description: With frame_interval_s = auto, the fewest frames kept (integer >= 2).
+        type: integer
+        minimum: 2
 
   calibration:
     description: Issue 8, virtual compression tests of the settled column and the Duncan-Chang fit eps/(sigma1-sigma3) = a + b eps (soilimpact.calibration; not in the paper).
@@ -316,7 +349,7 @@ properties:
         $ref: "#/$defs/positive_integer"
 
   sensitivity:
-    description: Issue 8, the sensitivity target (`snakemake sensitivity`) over the ambiguous readings of STUDY §2.
+    description: Issue 8, the sensitivity target (`snakemake sensitivity`) over the ambiguous readings of docs/study.md §2.
     type: object
     additionalProperties: false
     required: [overlays]

@@ -6,6 +6,7 @@ Files are written under a temporary name and renamed, so a killed run never leav
 half-written file that looks complete; a truncated or foreign file is refused with a
 message naming it.
 """
+import contextlib
 import json
 import os
 from dataclasses import asdict, fields
@@ -61,6 +62,7 @@ def save_state(path, sim, meta=None, extra=None):
             s.attrs["gravity_m_s2"] = sim.gravity
             s.attrs["local_damping"] = sim.local_damping
             s.attrs["timestep_safety"] = sim.timestep_safety
+            s.attrs["steps_per_contact"] = sim.steps_per_contact
             s.attrs["skin_m"] = sim.skin_m
             s.attrs["max_overlap_fraction"] = sim.max_overlap_fraction
             s.attrs["fixed_dt"] = -1.0 if sim.fixed_dt is None else float(sim.fixed_dt)
@@ -112,6 +114,8 @@ def load_state(path):
         sim = Simulation(model, params, gravity_m_s2=s.attrs["gravity_m_s2"],
                          local_damping=float(s.attrs["local_damping"]),
                          timestep_safety=float(s.attrs["timestep_safety"]),
+                         # (files written before the contact-duration bound: its default)
+                         steps_per_contact=float(s.attrs.get("steps_per_contact", 20.0)),
                          skin_m=float(s.attrs["skin_m"]),
                          max_overlap_fraction=float(s.attrs["max_overlap_fraction"]),
                          dt_s=None if fixed_dt < 0 else fixed_dt,
@@ -133,32 +137,53 @@ def _decode(v):
     return v.item() if isinstance(v, np.generic) else v
 
 
-def write_xdmf(h5_path, xdmf_path, groups):
-    """XDMF (ParaView) description of ball snapshots stored in ``h5_path``.
+def xdmf_grid(name, time_s, n, group, shared=None, vectors=("displacement_m", "vel_m_s"),
+              scalars=("radius_m", "ball_id")):
+    """One ball grid for write_xdmf: positions ``<group>/pos_m`` and the attributes that are
+    present, each read from ``group`` unless ``shared`` (name -> HDF5 path) says otherwise
+    (per-run constants such as the radii, stored once for many frames)."""
+    shared = shared or {}
+    attrs = [(a, shared.get(a, f"{group}/{a}"), "Vector") for a in vectors]
+    attrs += [(a, shared.get(a, f"{group}/{a}"), "Scalar") for a in scalars]
+    return {"name": name, "time_s": float(time_s), "n": int(n), "pos": f"{group}/pos_m",
+            "attributes": attrs}
 
-    groups: list of (name, time_s, n_points, h5 group path) where the group holds
-    ``pos_m`` (n, 3), ``radius_m``, ``displacement_m`` (n, 3) and ``ball_id``.
+
+def write_xdmf(h5_path, xdmf_path, grids):
+    """XDMF 3 (ParaView) description of ball states stored in ``h5_path``: one temporal
+    collection, the grids in the order given (ParaView plays them by their times).
+
+    grids: dicts of ``xdmf_grid``, or (name, time_s, n_points, h5 group path) tuples whose
+    group holds ``pos_m`` (n, 3), ``radius_m``, ``displacement_m`` (n, 3) and ``ball_id``.
+    Each dataset's shape and precision are read from the file.
     """
     rel = os.path.basename(h5_path)
     parts = ['<?xml version="1.0" ?>', '<Xdmf Version="3.0">', "<Domain>",
-             '<Grid Name="snapshots" GridType="Collection" CollectionType="Temporal">']
-    for name, t, n, gpath in groups:
-        parts += [f'<Grid Name="{name}" GridType="Uniform">', f'<Time Value="{t:.9g}"/>',
-                  f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}"/>',
-                  '<Geometry GeometryType="XYZ">',
-                  f'<DataItem Dimensions="{n} 3" NumberType="Float" Precision="8" '
-                  f'Format="HDF">{rel}:{gpath}/pos_m</DataItem>', "</Geometry>"]
-        for attr, dims, kind in (("radius_m", f"{n}", "Scalar"),
-                                 ("displacement_m", f"{n} 3", "Vector"),
-                                 ("ball_id", f"{n}", "Scalar")):
-            prec = "8"
-            ntype = "Int" if attr == "ball_id" else "Float"
-            parts += [f'<Attribute Name="{attr}" AttributeType="{kind}" Center="Node">',
-                      f'<DataItem Dimensions="{dims}" NumberType="{ntype}" Precision="{prec}" '
-                      f'Format="HDF">{rel}:{gpath}/{attr}</DataItem>', "</Attribute>"]
-        parts.append("</Grid>")
+             '<Grid Name="impact" GridType="Collection" CollectionType="Temporal">']
+    grids = [g if isinstance(g, dict) else xdmf_grid(*g, vectors=("displacement_m",))
+             for g in grids]
+    with h5py.File(h5_path, "r") if grids else contextlib.nullcontext() as f:
+        def item(path):
+            d = f[path]
+            ntype = "Int" if d.dtype.kind in "iu" else "Float"
+            dims = " ".join(str(x) for x in d.shape)
+            return (f'<DataItem Dimensions="{dims}" NumberType="{ntype}" '
+                    f'Precision="{d.dtype.itemsize}" Format="HDF">{rel}:{path}</DataItem>')
+
+        for g in grids:
+            n = g["n"]
+            parts += [f'<Grid Name="{g["name"]}" GridType="Uniform">',
+                      f'<Time Value="{g["time_s"]:.9g}"/>',
+                      f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}"/>',
+                      '<Geometry GeometryType="XYZ">', item(g["pos"]), "</Geometry>"]
+            for attr, path, kind in g["attributes"]:
+                if path not in f:
+                    continue
+                parts += [f'<Attribute Name="{attr}" AttributeType="{kind}" Center="Node">',
+                          item(path), "</Attribute>"]
+            parts.append("</Grid>")
     parts += ["</Grid>", "</Domain>", "</Xdmf>"]
     tmp = f"{xdmf_path}.tmp{os.getpid()}"
-    with open(tmp, "w") as f:
-        f.write("\n".join(parts) + "\n")
+    with open(tmp, "w") as fh:
+        fh.write("\n".join(parts) + "\n")
     os.replace(tmp, xdmf_path)
