@@ -1,4 +1,5 @@
-"""Figures 4-6, the comparison and claims tables, the run.h5 reader and the provenance,
+"""Figures 4-6, the speed-penetration figure and its fit, the animation, the comparison
+and claims tables, the run.h5 readers and the provenance,
 from synthetic metrics/run.h5 files in tmp_path (tests/synthetic_results.py)."""
 import copy
 import math
@@ -8,7 +9,9 @@ import pandas as pd
 import pytest
 
 from soilimpact import claims
-from soilimpact.figures import plot_fig4, plot_fig5, plot_fig6
+from soilimpact.animation import read_frames, write_animation
+from soilimpact.figures import (column_frame, outside_frame, plot_fig4, plot_fig5, plot_fig6,
+                                plot_speed_penetration, read_state, strengthless_fit_frame)
 from soilimpact.provenance import read_pins, write_provenance
 from soilimpact.results import load_metrics, read_snapshot
 from soilimpact.tables import check_table1, comparison_frame, write_claims, write_comparison
@@ -72,17 +75,28 @@ def test_load_metrics_sorts_by_velocity(tmp_path):
 
 
 # ---------------------------------------------------------------------- the figures
+def _states(tmp_path, metrics, **kw):
+    zero, final = [], []
+    for m in metrics:
+        path = tmp_path / f"run{m['v0_m_s']:g}.h5"
+        write_synthetic_run(path, m["eps1"] / 5 if m["eps1"] else 0.01, 0.9, **kw)
+        zero.append(read_state(path, "zero_velocity"))
+        final.append(read_state(path, "final"))
+    return zero, final
+
+
 def test_figures_are_written(tmp_path):
     metrics = study()
-    snaps = []
-    for m in metrics:
-        write_synthetic_run(tmp_path / f"run{m['v0_m_s']:g}.h5", m["eps1"] / 5, 0.9)
-        snaps.append(read_snapshot(tmp_path / f"run{m['v0_m_s']:g}.h5"))
-    snaps[2] = None                                             # a velocity without run.h5
-    plot_fig4(snaps, metrics, tmp_path / "fig4.png", tmp_path / "fig4.pdf")
-    plot_fig5(metrics, PAPER, SI, 6.0, L0, tmp_path / "fig5.png", tmp_path / "fig5.pdf")
-    plot_fig6(metrics, PAPER, SI, 6.0, tmp_path / "fig6.png", tmp_path / "fig6.pdf")
-    for name in ("fig4", "fig5", "fig6"):
+    zero, final = _states(tmp_path, metrics)
+    zero[2] = final[2] = None                                   # a velocity without run.h5
+    plot_fig4(zero, final, metrics, tmp_path / "fig4.png", tmp_path / "fig4.pdf")
+    plot_fig5(metrics, PAPER, SI, 6.0, L0, tmp_path / "fig5.png", tmp_path / "fig5.pdf",
+              md_path=tmp_path / "fig5.md")
+    plot_fig6(metrics, PAPER, SI, 6.0, tmp_path / "fig6.png", tmp_path / "fig6.pdf",
+              md_path=tmp_path / "fig6.md")
+    plot_speed_penetration(metrics, 0.085, 1800.0, 0.01, tmp_path / "sp.png", tmp_path / "sp.pdf",
+                           tmp_path / "fit.csv", tmp_path / "fit.md", "test")
+    for name in ("fig4", "fig5", "fig6", "sp"):
         png = (tmp_path / f"{name}.png").read_bytes()
         assert png[:8] == PNG and len(png) > 10_000
         assert (tmp_path / f"{name}.pdf").read_bytes()[:5] == b"%PDF-"
@@ -92,14 +106,95 @@ def test_figures_survive_undefined_metrics(tmp_path):
     metrics = study()
     at(metrics, 5.0).update(eps1=None, eps1_note="the impactor did not reach zero velocity",
                             d0_over_d=None, d0_over_d_note="column broke up", d0_mm=None,
-                            mushroom_profile={"z_mm": [], "d_mm": []})
+                            mushroom_profile={"z_mm": [], "d_mm": []},
+                            speed_vs_penetration={"penetration_mm": [], "speed_m_s": []},
+                            speed_vs_penetration_note="no zero-velocity instant")
     plot_fig5(metrics, PAPER, SI, 6.0, L0, tmp_path / "fig5.png", tmp_path / "fig5.pdf")
     plot_fig6(metrics, PAPER, SI, 6.0, tmp_path / "fig6.png", tmp_path / "fig6.pdf")
-    write_synthetic_run(tmp_path / "run.h5", 0.05, 0.9)
-    plot_fig4([read_snapshot(tmp_path / "run.h5")], [at(metrics, 5.0)],
-              tmp_path / "fig4.png", tmp_path / "fig4.pdf")
-    for name in ("fig4", "fig5", "fig6"):
+    plot_speed_penetration(metrics, 0.085, 1800.0, 0.01, tmp_path / "sp.png", tmp_path / "sp.pdf",
+                           tmp_path / "fit.csv", tmp_path / "fit.md", "test")
+    zero, final = _states(tmp_path, [at(metrics, 5.0)])
+    plot_fig4(zero, final, [at(metrics, 5.0)], tmp_path / "fig4.png", tmp_path / "fig4.pdf")
+    for name in ("fig4", "fig5", "fig6", "sp"):
         assert (tmp_path / f"{name}.png").read_bytes()[:8] == PNG
+    assert "no zero-velocity instant" in (tmp_path / "fit.md").read_text()
+
+
+def test_the_caption_file_says_why_a_value_is_missing(tmp_path):
+    metrics = study()
+    at(metrics, 5.0).update(eps1=None, eps1_note="the impactor did not reach zero velocity")
+    at(metrics, 2.0).update(eps1_residual=None, eps1_residual_note="no residual state")
+    fig = plot_fig5(metrics, PAPER, SI, 6.0, L0, tmp_path / "f.png", tmp_path / "f.pdf",
+                    calibrated=None, calibrated_note="the unconfined test has no fit",
+                    md_path=tmp_path / "f.md")
+    md = (tmp_path / "f.md").read_text()
+    rows = {tuple(c.strip() for c in line.split("|")[1:3]): line for line in md.splitlines()
+            if line.startswith("| ") and "v0" not in line}
+    assert "the impactor did not reach zero velocity" in rows[("5", "DEM at the impactor's "
+                                                                "zero-velocity instant")]
+    assert "| no |" in rows[("5", "DEM at the impactor's zero-velocity instant")]
+    assert "no residual state" in rows[("2", "DEM in the residual state")]
+    assert "| yes |" in rows[("1", "DEM at the impactor's zero-velocity instant")]
+    assert "not drawn: the unconfined test has no fit" in md
+    # the figure itself draws 4 zero-velocity points and says nothing about the 5th
+    markers = [line for ax in fig.axes for line in ax.lines if line.get_marker() == "o"]
+    assert all(len(line.get_xdata()) == 4 for line in markers) and markers
+    assert [t for t in fig.texts if t is not fig._suptitle] == []
+
+
+def test_fig4_frame_holds_most_of_the_mass_and_counts_the_rest(tmp_path):
+    metrics = study()[:1]
+    zero, final = _states(tmp_path, metrics, splash=12, splash_mm=80.0)
+    half, top = column_frame([zero[0], final[0]], 12.0, 40.0)
+    assert top == pytest.approx(44.0)                    # 1.1 L0
+    assert half >= 44.0 / (2 * 2.5)                      # no panel taller than 2.5 widths
+    assert half < 80.0                                   # the 12 splashed grains stay out
+    n_out, mass = outside_frame(zero[0], half, top)
+    assert n_out == 12
+    assert mass == pytest.approx(12 / zero[0]["pos_m"].shape[0])   # equal balls
+    assert zero[0]["impactor"]["bottom_m"] == pytest.approx(zero[0]["impactor_bottom_z_m"])
+
+
+def test_strengthless_fit_recovers_the_decay_length():
+    """An impactor slowed exactly as a thrown-aside column would (lambda = 150 mm, the
+    paper's M/(rho A)): the fit gives that lambda back, the snowplow fit a worse RMS."""
+    x = np.linspace(0, 0.06, 40)
+    lam = 0.085 / (1800.0 * math.pi * 0.01 ** 2)
+    m = synthetic_metrics(3.0, 0.1, 0.9, speed_vs_penetration={
+        "penetration_mm": list(1e3 * x + 0.02), "speed_m_s": list(3.0 * np.exp(-x / lam))})
+    row = strengthless_fit_frame([m], 0.085, 1800.0, 0.01).iloc[0]
+    assert row["lambda_predicted_mm"] == pytest.approx(lam * 1e3)
+    assert row["lambda_thrown_aside_mm"] == pytest.approx(lam * 1e3, rel=1e-6)
+    assert row["ratio_thrown_aside"] == pytest.approx(1.0, rel=1e-6)
+    assert row["rms_thrown_aside_m_s"] < 1e-6 < row["rms_snowplow_m_s"]
+    assert row["n_points"] == 40 and row["note"] == ""
+
+
+def test_an_animation_per_impact(tmp_path):
+    info = write_synthetic_run(tmp_path / "run.h5", 0.1, 0.8, n_frames=15, v0_m_s=2.0,
+                               impactor_radius_mm=12.0)
+    frames = read_frames(tmp_path / "run.h5")
+    assert frames["pos_m"].shape == (15, info["n_column"], 3)
+    assert frames["impactor_thickness_m"] == pytest.approx(4e-3)
+    n = write_animation(tmp_path / "run.h5", tmp_path / "a.gif", v0_m_s=2.0, t0_s=0.0)
+    from PIL import Image
+    with Image.open(tmp_path / "a.gif") as im:
+        assert im.format == "GIF" and n == 15 and im.n_frames >= 10
+        duration_s = sum(_durations(im)) / 1e3
+    assert 1.0 <= duration_s <= 10.0                     # a few seconds
+    write_synthetic_run(tmp_path / "bare.h5", 0.1, 0.8)   # no /frames
+    assert read_frames(tmp_path / "bare.h5") is None
+    with pytest.raises(ValueError, match="no /frames"):
+        write_animation(tmp_path / "bare.h5", tmp_path / "b.gif")
+    assert not (tmp_path / "b.gif").exists()
+
+
+def _durations(im):
+    out = []
+    for k in range(im.n_frames):
+        im.seek(k)
+        out.append(im.info.get("duration", 0))
+    return out
 
 
 # ------------------------------------------------------------------ the comparison
@@ -323,7 +418,8 @@ def test_outputs_of_a_real_short_impact(tmp_path):
     assert snap is not None and snap["label"] in ("zero_velocity", "final")
     assert snap["pos_m"].shape[0] == metrics[0]["n_balls"]
     assert snap["impactor_bottom_z_m"] is not None
-    plot_fig4([snap], metrics, tmp_path / "fig4.png", tmp_path / "fig4.pdf")
+    plot_fig4([read_state(out / "run.h5", "zero_velocity")], [read_state(out / "run.h5", "final")],
+              metrics, tmp_path / "fig4.png", tmp_path / "fig4.pdf")
     plot_fig5(metrics, PAPER, SI, 6.0, 10.0, tmp_path / "fig5.png", tmp_path / "fig5.pdf")
     assert (tmp_path / "fig4.png").read_bytes()[:8] == PNG
     frame = comparison_frame(metrics, PAPER, SI, 10.0)
@@ -358,7 +454,7 @@ def test_report_captions_render_cleanly(tmp_path):
                              for c in ("Figures", "Tables", "Provenance", "Calibration"))
     captions = sorted((repo / "workflow" / "report").glob("*.rst"))
     assert {"workflow.rst", "fig4.rst", "fig5.rst", "fig6.rst", "comparison.rst", "claims.rst",
-            "provenance.rst"} <= {p.name for p in captions}
+            "provenance.rst", "speed_penetration.rst", "animation.rst"} <= {p.name for p in captions}
     for path in captions:
         text = env.from_string(path.read_text() + links).render(snakemake=snakemake)
         warnings = io.StringIO()
@@ -369,3 +465,18 @@ def test_report_captions_render_cleanly(tmp_path):
         assert html.strip(), path.name
     rendered = env.from_string((repo / "workflow" / "report" / "provenance.rst").read_text())
     assert "numpy==1" in publish_parts(rendered.render(snakemake=snakemake), writer="html")["body"]
+
+
+def test_frames_without_the_impactor_attributes(tmp_path):
+    """run.h5 written without the impactor's size on /frames: it is taken from the pebbles
+    of the first frame."""
+    import h5py
+    write_synthetic_run(tmp_path / "run.h5", 0.1, 0.8, n_frames=4, impactor_radius_mm=12.0,
+                        n_pebbles=20)
+    with h5py.File(tmp_path / "run.h5", "r+") as f:
+        for a in ("impactor_radius_m", "impactor_thickness_m", "length0_m"):
+            del f["frames"].attrs[a]
+    frames = read_frames(tmp_path / "run.h5")
+    assert frames["impactor_radius_m"] == pytest.approx(12e-3, rel=0.05)
+    assert frames["impactor_thickness_m"] == pytest.approx(2e-3)      # one layer of pebbles
+    assert frames["length0_m"] == pytest.approx(40e-3, rel=0.05)

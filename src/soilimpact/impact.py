@@ -1062,19 +1062,21 @@ def write_run(path, run, attrs):
                 if isinstance(v, np.ndarray):
                     h.create_dataset(k, data=v).attrs["unit"] = _unit(k)
         if run.frames:
-            _write_frames(f, run)
+            _write_frames(f, run, attrs["impactor"])
         f.attrs["complete"] = 1
 
 
 FRAME_SCALARS = ("time_s", "step", "impactor_bottom_z_m", "impactor_vz_m_s")
 
 
-def _write_frames(f, run):
+def _write_frames(f, run, impactor):
     """/frames: per-run constants, one index array per scalar, and /frames/<kkkk>/ groups
     of every ball's pos_m, vel_m_s, displacement_m (float32: ParaView and animations)."""
     g = f.create_group("frames")
     first = run.snapshots["initial"]
     g.attrs.update(n_column=run.n_column, floor_z_m=run.floor_z, length0_m=run.length0_m,
+                   impactor_radius_m=impactor["radius_m"],
+                   impactor_thickness_m=impactor["thickness_m"],
                    units="SI; displacement since the start of the impact stage")
     for k in ("ball_id", "radius_m", "body"):
         g.create_dataset(k, data=first[k]).attrs["unit"] = _unit(k)

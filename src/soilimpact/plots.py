@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -20,8 +21,31 @@ from soilimpact.atomic import atomic_write
 _PDF_METADATA = {"CreationDate": None}
 
 
+def settle_layout(fig, max_passes: int = 4) -> None:
+    """Run the figure's layout engine until the axes stop moving (constrained layout of
+    nested subfigures needs two or three passes; the first draw alone can leave titles
+    overlapping), so that the saved files show the layout the figure settles to."""
+    def positions():
+        return [tuple(np.round(ax.get_position().bounds, 6)) for ax in fig.get_axes()]
+
+    before = positions()
+    for _ in range(max_passes):
+        fig.draw_without_rendering()
+        now = positions()
+        if now == before:
+            break
+        before = now
+
+
 def save_figure(fig, png_path, pdf_path, dpi: int = 200) -> None:
-    """Write `fig` as png and pdf, each atomically."""
+    """Write `fig` as png and pdf, each atomically, once its layout has settled (at the
+    png's resolution)."""
+    own = fig.dpi
+    fig.set_dpi(dpi)
+    try:
+        settle_layout(fig)
+    finally:
+        fig.set_dpi(own)
     with atomic_write(png_path, "wb") as handle:
         fig.savefig(handle, format="png", dpi=dpi)
     with atomic_write(pdf_path, "wb") as handle:
@@ -35,13 +59,13 @@ def plot_fig2(
     v_max_m_s: float,
     png_path,
     pdf_path,
-) -> None:
+):
     """Paper Fig. 2: Eq. 12 (|eps1|) and Eq. 17 (d0/d) against v0, in both conventions.
 
     `paper` and `si` are {"a", "b", "rho"} in the paper's bare numbers and in SI
     (1/Pa, 1/Pa, kg/m^3). Top row: paper convention with the Table 1 points (the paper's
     figure). Bottom row: the same equations in consistent SI, on their own scale, with
-    the values at the Table 1 velocities marked.
+    the values at the Table 1 velocities marked. Returns the Figure.
     """
     rows = (
         ("paper", paper, "paper convention (numbers as printed)",
@@ -64,12 +88,12 @@ def plot_fig2(
             # the asymptote is far off-scale in SI (reached only at hundreds of m/s)
             ax_eps.axhline(theory.eps1_asymptote(p["a"], p["b"], convention), color="0.5", ls="--",
                            lw=0.8, label="asymptote a/b")
-        ax_eps.set_ylabel("axial plastic strain |ε₁|")
+        ax_eps.set_ylabel("axial plastic strain |ε₁| (–)")
         ax_eps.set_title(f"Eq. 12, {label}\n{values}", fontsize=9)
 
         ax_d.plot(curves["v0_m_s"], curves["d0_over_d"], color="C1", label="Eq. 17")
         ax_d.plot(points["v0_m_s"], points["d0_over_d"], "s", color="C1", mfc="white", label=marker_label)
-        ax_d.set_ylabel("end diameter ratio d₀/d")
+        ax_d.set_ylabel("end diameter ratio d₀/d (–)")
         ax_d.set_title(f"Eq. 17, {label}\n{values}", fontsize=9)
 
         for ax, column in ((ax_eps, "eps1"), (ax_d, "d0_over_d")):
@@ -83,3 +107,4 @@ def plot_fig2(
     fig.suptitle("Fig. 2 - Duncan-Chang soil column under impact (Jianqiu et al. 2024): "
                  "the same equations in two readings of the units", fontsize=10)
     save_figure(fig, png_path, pdf_path)
+    return fig

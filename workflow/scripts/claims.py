@@ -1,4 +1,4 @@
-# Rule claims: the paper's claims (STUDY §6) against the DEM metrics -> tables/claims.*
+# Rule claims: the paper's claims (docs/study.md §6) against the DEM metrics -> tables/claims.*
 import pandas as pd
 
 from soilimpact import claims

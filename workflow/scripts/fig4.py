@@ -1,6 +1,7 @@
-# Rule fig4: deformed columns (side, close-up, top view) at each velocity, from run.h5.
-from soilimpact.figures import plot_fig4
-from soilimpact.results import load_metrics, read_snapshot
+# Rule fig4: the deformed column at each velocity (slice through the axis), at the
+# impactor's zero-velocity instant and in the residual state, from run.h5.
+from soilimpact.figures import plot_fig4, read_state
+from soilimpact.results import load_metrics
 from soilimpact.rulelog import rule_log
 
 with rule_log(snakemake.log[0]) as log:
@@ -8,7 +9,9 @@ with rule_log(snakemake.log[0]) as log:
     pairs = sorted(zip(snakemake.input.metrics, snakemake.input.runs),
                    key=lambda p: load_metrics([p[0]])[0]["v0_m_s"])
     metrics = load_metrics(p for p, _ in pairs)
-    snaps = [read_snapshot(run) for _, run in pairs]
-    for m, s in zip(metrics, snaps):
-        log.info("v0 = %g m/s: snapshot %s", m["v0_m_s"], None if s is None else s["label"])
-    plot_fig4(snaps, metrics, snakemake.output.png, snakemake.output.pdf)
+    zero = [read_state(run, "zero_velocity") for _, run in pairs]
+    final = [read_state(run, "final") for _, run in pairs]
+    for m, z, f in zip(metrics, zero, final):
+        log.info("v0 = %g m/s: zero-velocity snapshot %s, final snapshot %s", m["v0_m_s"],
+                 "yes" if z else "no", "yes" if f else "no")
+    plot_fig4(zero, final, metrics, snakemake.output.png, snakemake.output.pdf)

@@ -1,4 +1,5 @@
-# Rule fig5: axial plastic strain against v0, Eq. 12 (both conventions) and DEM.
+# Rule fig5: axial plastic strain against v0, Eq. 12 (both conventions) and DEM; its
+# caption file says why an undefined DEM value is not drawn.
 import pandas as pd
 
 from soilimpact.calibration import calibrated_params
@@ -13,4 +14,4 @@ with rule_log(snakemake.log[0]):
     plot_fig5(load_metrics(snakemake.input.metrics), snakemake.params.paper, snakemake.params.si,
               snakemake.params.v_max_m_s, snakemake.params.length_mm,
               snakemake.output.png, snakemake.output.pdf,
-              calibrated=calibrated, calibrated_note=why)
+              calibrated=calibrated, calibrated_note=why, md_path=snakemake.output.md)

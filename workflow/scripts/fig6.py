@@ -1,4 +1,5 @@
-# Rule fig6: end diameter ratio d0/d against v0, Eq. 17 (both conventions) and DEM.
+# Rule fig6: end diameter ratio d0/d against v0, Eq. 17 (both conventions) and DEM; its
+# caption file says why an undefined DEM value is not drawn.
 import pandas as pd
 
 from soilimpact.calibration import calibrated_params
@@ -12,4 +13,4 @@ with rule_log(snakemake.log[0]):
     calibrated, why = calibrated_params(snakemake.input.calibration)
     plot_fig6(load_metrics(snakemake.input.metrics), snakemake.params.paper, snakemake.params.si,
               snakemake.params.v_max_m_s, snakemake.output.png, snakemake.output.pdf,
-              calibrated=calibrated, calibrated_note=why)
+              calibrated=calibrated, calibrated_note=why, md_path=snakemake.output.md)

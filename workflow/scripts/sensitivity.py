@@ -1,4 +1,4 @@
-# Rule sensitivity_table: how far each overlay of STUDY §2 moves eps1 and d0/d.
+# Rule sensitivity_table: how far each overlay of docs/study.md §2 moves eps1 and d0/d.
 from soilimpact import code_version
 from soilimpact.results import load_metrics
 from soilimpact.rulelog import rule_log
