@@ -1,4 +1,4 @@
-"""The paper's claims (STUDY §6) checked on the DEM metrics, each by an explicit rule.
+"""The paper's claims (docs/study.md §6) checked on the DEM metrics, each by an explicit rule.
 
 ``evaluate(metrics_list, paper, si, length_mm, ball_diameter_mm)`` returns one row per
 claim: claim_id, claim (the paper's statement), quantity (what is measured, at which
@@ -13,7 +13,7 @@ defined ones; its ``no`` stands whatever the undefined ones are (an increasing o
 sequence stays so on any subsequence), its ``yes`` needs them all.
 
 All DEM values are taken at the impactor's zero-velocity instant (the paper's end of the
-impact, STUDY §4) except splashing, which counts balls outside the main cluster in the
+impact, docs/study.md §4) except splashing, which counts balls outside the main cluster in the
 final state (grains that have flown off).
 """
 
@@ -288,7 +288,7 @@ def _claims_gaps(metrics_list, convention, params, length_mm):
 
 def evaluate(metrics_list: Sequence[Mapping], paper: Mapping[str, float], si: Mapping[str, float],
              length_mm: float, ball_diameter_mm: float) -> pd.DataFrame:
-    """Every claim of STUDY §6 against the DEM metrics (one row each, COLUMNS).
+    """Every claim of docs/study.md §6 against the DEM metrics (one row each, COLUMNS).
 
     metrics_list: metrics.json dicts sorted by v0 (results.load_metrics); paper, si:
     {"a", "b", "rho"} of the two conventions; length_mm: the nominal column length (config

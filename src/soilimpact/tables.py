@@ -48,7 +48,7 @@ def write_table1(
 ) -> pd.DataFrame:
     """Paper Table 1 (Eqs. 12, 17 in the paper convention) as CSV and Markdown.
 
-    The CSV is the output contract (STUDY §5): columns group, v0_m_s, eps1, d0_over_d,
+    The CSV is the output contract (docs/study.md §5): columns group, v0_m_s, eps1, d0_over_d,
     paper convention, |eps1| positive, full precision. The Markdown twin rounds to the
     paper's three decimals and adds the same equations in consistent SI, labelled as such.
     Returns the paper-convention table.
@@ -299,8 +299,8 @@ def write_claims(csv_path, md_path, html_path, claims: pd.DataFrame) -> pd.DataF
         claims.to_csv(handle, index=False, lineterminator="\n")
     counts = claims["holds"].value_counts()
     summary = ", ".join(f"{counts.get(k, 0)} {k}" for k in ("yes", "no", "undefined"))
-    intro = ("The paper's claims (Jianqiu et al. 2024, §4-5; STUDY §6) checked on the DEM "
-             f"metrics, each by the rule stated with it. Verdicts: {summary}.")
+    intro = ("The paper's claims (Jianqiu et al. 2024, §4-5; docs/study.md §6) checked on the "
+             f"DEM metrics, each by the rule stated with it. Verdicts: {summary}.")
     cols = ["claim_id", "claim", "holds", "measured", "rule", "note"]
     text = ("# Claims of the paper against the DEM\n\n" + intro + "\n\n"
             + markdown_table(claims[cols].fillna(""))

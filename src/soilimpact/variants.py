@@ -5,7 +5,7 @@ under ``variants/<name>/`` with the same rules and scripts as the study itself.
 
 * replicates ``rep<r>`` (r = 1 .. replicates-1): seed + r; replicate 0 is the study;
 * sensitivity ``sens_<overlay>``: ``config/overlays/<overlay>.yaml`` (keys to change plus a
-  ``description``), one per reading of STUDY §2 that the paper leaves open;
+  ``description``), one per reading of docs/study.md §2 that the paper leaves open;
 * inverse sweep ``inv_tenf<T>_fric<F>``: bond tensile strength T (N) and friction F on the
   ``inverse.cb_shearf_zero_means`` reading.
 
