@@ -29,26 +29,17 @@ from soilimpact.dem import kernels as kn
 from soilimpact.dem.clump import mass_properties_voxel
 from soilimpact.dem.contact import linear_cbond
 
-W1 = os.path.join(os.environ.get("SOILIMPACT_BENCH_DIR", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "bench")),
-                  "w1_packing.txt")
+W1 = os.path.join(bench.workload_dir(), bench.WORKLOADS["W1"]["packing"])   # in the repository
 SRC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src")
+pytestmark = pytest.mark.bench
 KEYS = {"particle_steps_per_s", "n_balls", "steps", "threads", "wall_s", "compile_s",
         "mean_coordination"}
 
 
 def _packing(tmp_path, n=500):
-    """The first n balls of W1, or (without the shared file) a settled-looking lattice."""
-    if os.path.exists(W1):
-        return W1, n
-    rng = np.random.default_rng(7)
-    r = rng.uniform(1.0e-3, 1.3e-3, n)
-    side = int(math.ceil(n ** (1 / 3)))
-    idx = np.arange(n)
-    pos = np.stack([idx % side, (idx // side) % side, idx // side ** 2], axis=1) * 2.45e-3
-    pos = pos + 1.35e-3
-    path = tmp_path / "packing.txt"
-    np.savetxt(path, np.column_stack([pos, r]), header="x y z r")
-    return str(path), n
+    """The first n balls of W1 (benchmarks/workloads/w1_packing.txt, in the repository)."""
+    assert os.path.isfile(W1), f"the W1 workload is missing: {W1}"
+    return W1, n
 
 
 def _workload_sim(path, n, threads):
@@ -84,11 +75,29 @@ def test_bench_cli_prints_one_json_line(tmp_path):
     assert 0.0 <= res["mean_coordination"] < 13.0
 
 
+def test_bench_cli_finds_the_workloads_in_the_repository():
+    """The workloads travel with the repository (benchmarks/workloads/: both packings, the
+    LAMMPS input and its converter), and ``--workload W1`` runs W1 from there."""
+    for name, n_balls in (("W1", 5225), ("W2", 47025)):
+        path = bench.workload_path(name)
+        with open(path) as f:
+            assert sum(1 for ln in f if ln.strip() and not ln.startswith("#")) == n_balls
+    for extra in ("lammps_w.in", "packing_to_lammps.py", "README.md"):
+        assert os.path.isfile(os.path.join(bench.workload_dir(), extra)), extra
+    env = dict(os.environ)
+    env.pop(bench.WORKLOAD_DIR_ENV, None)
+    env["PYTHONPATH"] = SRC + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    out = subprocess.run([sys.executable, "-m", "soilimpact.bench", "--workload", "W1",
+                          "--steps", "20", "--n-max", "200"],
+                         env=env, capture_output=True, text=True, check=True).stdout
+    res = json.loads(out.strip().splitlines()[-1])
+    assert res["packing"] == "w1_packing.txt" and res["n_balls"] == 200 and res["steps"] == 20
+
+
+@pytest.mark.slow
 def test_run_w_reports_two_thread_ratio_and_its_split(tmp_path):
     """benchmarks/run_w.py at reduced size (W1, 300 steps, no LAMMPS, no pair): the
     2-thread ratio and the in-process split of the 2-thread runs, printed and in the JSON."""
-    if not os.path.exists(W1):
-        pytest.skip("the shared W1 packing is not beside the repository")
     root = os.path.dirname(SRC)
     js = tmp_path / "w.json"
     out = subprocess.run([sys.executable, os.path.join(root, "benchmarks", "run_w.py"),
@@ -107,6 +116,7 @@ def test_run_w_reports_two_thread_ratio_and_its_split(tmp_path):
         assert "in process:" in out.stdout
 
 
+@pytest.mark.slow
 def test_corun_splits_the_two_thread_gain(tmp_path):
     """benchmarks/corun.py at reduced size (500 balls, 20 cycles per stretch, 2 repetitions):
     every ratio measured in each repetition, D / C and D / B from their parts, and the
@@ -138,38 +148,61 @@ def test_corun_splits_the_two_thread_gain(tmp_path):
     assert not left, "corun.py left its second process running"
 
 
-def test_kernels_release_the_gil_for_separate_simulations(tmp_path):
-    """While a kernel call runs on a Python thread, this thread keeps running Python (the
-    GIL is released: a kernel that held it would stop it for the whole call); and two
-    simulations stepped on two threads at once end as each does alone."""
+def test_kernels_release_the_gil_for_separate_simulations(tmp_path, monkeypatch):
+    """The cycle kernels release the GIL, so separate simulations can run on separate
+    Python threads (benchmarks/corun.py does); no clock is read and nothing depends on how
+    long a call takes.
+
+    - Both cycle kernels are compiled with numba's ``nogil`` flag.
+    - Another Python thread counts its loop iterations while the kernels run, and a wrapper
+      around ``kernels.advance_serial`` reads that count just before and just after each
+      call. The switch interval is set far beyond the test's length, so CPython never takes
+      the GIL from a thread that holds it: with a kernel that held the GIL the count could
+      not change between the two reads of any call. With the GIL released the other thread
+      runs during the call. The calls grow four-fold until one of them shows the other
+      thread's progress; a kernel that held the GIL fails after the last.
+    - Two simulations stepped on two threads at once end as each does alone (bits)."""
+    import sys
     import threading
-    import time
+    for kernel in (kn.advance_serial, kn.advance_parallel):
+        assert kernel.targetoptions.get("nogil") is True, kernel
     path, n = _packing(tmp_path, 300)
     sim = _workload_sim(path, n, 1)
     sim.sort_balls()
-    sim.cycle(20)                                 # (compiled)
-    span = []
+    sim.cycle(20)                                 # compiled (and loaded from the cache)
+    count = [0]
+    stop = threading.Event()
 
-    def call():                                   # one kernel call (to a rebuild at most)
-        a = time.perf_counter()
-        sim._advance(100000)
-        span.extend((a, time.perf_counter()))
-    pauses = []                                   # this thread's pauses over 1 ms
-    th = threading.Thread(target=call)
-    last = time.perf_counter()
-    th.start()                                    # (may not return before the call ends)
-    while True:
-        now = time.perf_counter()
-        if now - last > 1e-3:
-            pauses.append((last, now))
-        last = now
-        if not th.is_alive():
-            break
-    th.join()
-    a, b = span
-    assert b - a > 0.02                           # (long enough to tell)
-    longest = max([min(y, b) - max(x, a) for x, y in pauses] + [0.0])   # within the call
-    assert longest < 0.5 * (b - a), (longest, b - a)
+    def counter():                                # the other thread: counts, and sleeps
+        while not stop.is_set():                  # (which lets the GIL go) between counts
+            count[0] += 1
+            stop.wait(1e-4)
+    progress = []                                 # the other thread's count over each call
+    real = kn.advance_serial
+
+    def wrapped(*args):
+        before = count[0]
+        res = real(*args)
+        progress.append(count[0] - before)
+        return res
+    monkeypatch.setattr(kn, "advance_serial", wrapped)
+    interval = sys.getswitchinterval()
+    th = threading.Thread(target=counter, daemon=True)
+    try:
+        sys.setswitchinterval(1000.0)             # no forced hand-over of the GIL
+        th.start()
+        for cycles in (2000, 8000, 32000, 128000):
+            sim.cycle(cycles)
+            if max(progress, default=0) > 0:
+                break
+    finally:
+        stop.set()
+        sys.setswitchinterval(interval)
+        th.join()
+    assert progress, "the cycles did not go through kernels.advance_serial"
+    assert max(progress) > 0, ("no other Python thread ran during any kernel call: the "
+                               f"kernels hold the GIL ({len(progress)} calls)")
+    monkeypatch.undo()
 
     alone = [_workload_sim(path, n, 1) for _ in range(2)]
     together = [_workload_sim(path, n, 1) for _ in range(2)]
@@ -187,6 +220,7 @@ def test_kernels_release_the_gil_for_separate_simulations(tmp_path):
     assert not np.array_equal(together[0].model.pos_m, together[1].model.pos_m)
 
 
+@pytest.mark.slow
 def test_workload_trajectory_is_bit_identical_for_1_2_3_threads_and_the_reference(tmp_path):
     path, n = _packing(tmp_path)
     runs = []
@@ -203,6 +237,7 @@ def test_workload_trajectory_is_bit_identical_for_1_2_3_threads_and_the_referenc
     np.testing.assert_allclose(runs[1].energy, runs[0].energy, rtol=1e-9, atol=1e-18)
 
 
+@pytest.mark.slow
 def test_many_cross_pairs_keep_the_bits(tmp_path):
     """Balls in shuffled order: about half the pairs straddle the threads' ranges (their
     law is computed by the thread of their second ball, ``kernels.cross_group``, before
@@ -228,6 +263,7 @@ def test_many_cross_pairs_keep_the_bits(tmp_path):
         assert np.array_equal(runs[1].energy, other.energy)
 
 
+@pytest.mark.slow
 def test_windows_finish_with_every_range_on_one_numba_thread(tmp_path, monkeypatch):
     """Two ranges, one numba thread: both prange iterations of a window run one after the
     other on the same thread. The first then takes every range and cross group itself
@@ -293,6 +329,7 @@ def _rich_system(threads):
     return sim
 
 
+@pytest.mark.slow
 def test_rich_system_is_bit_identical_for_1_2_3_threads_and_the_reference():
     runs = []
     for threads, reference in ((1, True), (1, False), (2, False), (3, False)):
@@ -367,6 +404,7 @@ def test_vectorized_law_gives_the_bits_of_linear_cbond(dp_mode):
         assert (want[:, 7] > 0).any() and (want[:, 7] == 0).any()   # slips and sticks
 
 
+@pytest.mark.slow
 def test_threads_schedule_serial_windows_and_recuts_keep_the_bits(tmp_path):
     """advance_parallel's schedule (ranges re-cut from their measured times, serial windows
     when the threads are slow) changes who computes what, never the bits."""
@@ -386,6 +424,7 @@ def test_threads_schedule_serial_windows_and_recuts_keep_the_bits(tmp_path):
             assert sim.n_serial_cycles == 0 and sim.n_rebalances == 0
 
 
+@pytest.mark.slow
 def test_thread_timing_accounts_for_every_threaded_cycle(tmp_path):
     """Simulation.thread_timing: every cycle of the threaded calls is counted once, as
     parallel or serial (the serial ones are n_serial_cycles), over several calls; its

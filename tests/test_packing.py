@@ -222,6 +222,7 @@ def _kill_when(job, ckpt, ready):
     raise AssertionError("the run ended (or hung) before reaching the checkpoint to kill at")
 
 
+@pytest.mark.slow
 def test_killed_packing_resumes_bit_identical(tmp_path):
     """Killed during layer 2, resumed, killed again during settling, resumed: the column
     equals that of an uninterrupted run in every dataset, bit for bit."""
@@ -258,6 +259,7 @@ def test_killed_packing_resumes_bit_identical(tmp_path):
         assert qa_a[k] == qa_b[k], k
 
 
+@pytest.mark.slow
 def test_wall_time_of_a_checkpointed_run_is_its_own(tmp_path):
     """qa wall_s of an uninterrupted run that wrote checkpoints is at most the time it
     took (it once added the time of its own last checkpoint again)."""
@@ -283,6 +285,7 @@ def _settle_checkpointed(ckpt):
         return False
 
 
+@pytest.mark.slow
 def test_reduced_config_packing_meets_the_acceptance_criteria():
     """config/ci.yaml's column (464 balls) against issue 4's relative criteria: height and
     mass within 2 % of the targets, aratio below its target, every layer's porosity within

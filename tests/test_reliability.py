@@ -118,6 +118,7 @@ def reference(column_file, tmp_path_factory):
 
 
 @pytest.mark.parametrize("stage, nth", [("loading", 2), ("rebound", 3)])
+@pytest.mark.slow
 def test_killed_impact_resumes_bit_identical(column_file, reference, tmp_path, stage, nth):
     """SIGKILL right after a checkpoint inside loading (time series, first-contact
     snapshot, accumulators) or rebound (zero-velocity snapshot as well), start again: the
@@ -137,6 +138,7 @@ def test_killed_impact_resumes_bit_identical(column_file, reference, tmp_path, s
     _assert_same_run(reference, out)
 
 
+@pytest.mark.slow
 def test_checkpoint_of_another_velocity_is_ignored(column_file, reference, tmp_path):
     """A checkpoint left by another configuration (here: a heavier impactor) is not
     resumed: the run starts afresh and equals the reference."""
@@ -150,6 +152,7 @@ def test_checkpoint_of_another_velocity_is_ignored(column_file, reference, tmp_p
     _assert_same_run(reference, out)
 
 
+@pytest.mark.slow
 def test_impact_is_deterministic(column_file, reference, tmp_path):
     """(b) The same run twice (here in process, with checkpoints on): identical."""
     out = tmp_path / "again"

@@ -432,6 +432,9 @@ def test_comparison_sees_a_changed_number(tmp_path):
 
 
 # ------------------------------------------------------------------------ the tests
+@pytest.mark.slurm
+@pytest.mark.workflow
+@pytest.mark.slow
 def test_study_on_slurm_equals_the_local_run(cluster, local_run, tmp_path_factory):
     local_out, local_wall = local_run
     root = tmp_path_factory.mktemp("slurm")
@@ -461,6 +464,9 @@ def _impact_job(cluster, outdir, velocities):
     return None
 
 
+@pytest.mark.slurm
+@pytest.mark.workflow
+@pytest.mark.slow
 def test_a_cancelled_impact_resumes_on_rerun(cluster, local_run, tmp_path_factory):
     """Only the packing and the impacts are asked for (their metrics as targets): the rest
     of the study (compression tests, replicate, figures) adds nothing to what a cancel and

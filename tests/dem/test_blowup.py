@@ -89,7 +89,7 @@ def model_with_a_pair_across_the_threads(rho, gap_m, speed_m_s):
     return m
 
 
-@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("threads", [1, pytest.param(2, marks=pytest.mark.slow)])
 def test_overlap_of_a_pair_across_the_threads_names_the_same_step_and_balls(params, rho,
                                                                            threads):
     """The blow-up of a pair whose balls two threads own is found in the threads' window

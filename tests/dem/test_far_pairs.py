@@ -10,6 +10,7 @@ one fast ball leaves the far pairs of the other blocks alone.
 import dataclasses
 
 import numpy as np
+import pytest
 
 from soilimpact import bench
 from soilimpact.dem import kernels as kn
@@ -75,6 +76,7 @@ def _check_lists(sim):
     return n_far, n_back
 
 
+@pytest.mark.slow
 def test_far_pairs_change_no_bit_while_they_move_back_between_rebuilds():
     fast, ref, fast2 = _lattice(0.3)
     far_seen = back_seen = 0
