@@ -12,7 +12,7 @@ configfile: "config/config.yaml"
 report: "workflow/report/workflow.rst"
 
 try:
-    from soilimpact.config import (ConfigError, check_consistency, numbers_from_command_line,
+    from soilimpact.stages.config import (ConfigError, check_consistency, numbers_from_command_line,
                                    validate_schema)
 except ImportError as err:
     raise WorkflowError(

@@ -111,8 +111,9 @@ def _quartiles(v):
 
 def corun(packing, box_m=0.02, n_max=None, cycles=600, reps=50, out=print):
     """The seven stretches, reps times; returns {measure: [value per repetition]}."""
-    from soilimpact import bench
     import numba
+
+    from soilimpact import bench
     cpus = sorted(os.sched_getaffinity(0))
     if len(cpus) < 2:
         raise SystemExit(f"corun.py: needs two CPUs in this process's affinity set, has {cpus}")
@@ -196,7 +197,8 @@ def corun(packing, box_m=0.02, n_max=None, cycles=600, reps=50, out=print):
             for k in res:
                 res[k].append(ratio[k])
             if out and (r + 1) % 10 == 0:
-                out(f"  {r + 1} repetitions: D {statistics.median(res['one_simulation_two_threads']):.3f}, "
+                med = statistics.median
+                out(f"  {r + 1} repetitions: D {med(res['one_simulation_two_threads']):.3f}, "
                     f"C {statistics.median(res['two_simulations_two_threads']):.3f}, "
                     f"B {statistics.median(res['two_processes']):.3f}, "
                     f"A' {statistics.median(res['second_cpu_alone']):.3f}")

@@ -5,16 +5,16 @@
                                [--threads 1,2] [--only W1] [--json out.json]
 
 ``--reps`` times, each repetition running every workload (benchmarks/workloads/, defined
-in its README.md; ``SOILIMPACT_BENCH_DIR`` names another folder with the same files) in turn, so that all codes and both workloads see the same machine
-noise: our engine (``python -m soilimpact.bench``, one thread, then each further thread
-count), two one-thread runs of ours at the same time (the most two threads could gain
-on the machine at that moment; ``--no-pair`` skips them, ``--pair W1`` limits them to
-W1), and LAMMPS (``lmp`` with ``lammps_w.in``, one process). It prints the medians in
-particle-steps per second and the ratios: ours/LAMMPS per workload, ours T threads /
-ours 1 thread, and the change of the time per particle-step from W1 to W2 (ours and
-LAMMPS's), as ratios of the medians and as medians of the ratios within each repetition.
-Without ``lmp`` on the PATH the LAMMPS runs are skipped with a message, and our numbers
-are still reported.
+in its README.md; ``SOILIMPACT_BENCH_DIR`` names another folder with the same files) in
+turn, so that all codes and both workloads see the same machine noise: our engine
+(``python -m soilimpact.bench``, one thread, then each further thread count), two
+one-thread runs of ours at the same time (the most two threads could gain on the machine
+at that moment; ``--no-pair`` skips them, ``--pair W1`` limits them to W1), and LAMMPS
+(``lmp`` with ``lammps_w.in``, one process). It prints the medians in particle-steps per
+second and the ratios: ours/LAMMPS per workload, ours T threads / ours 1 thread, and the
+change of the time per particle-step from W1 to W2 (ours and LAMMPS's), as ratios of the
+medians and as medians of the ratios within each repetition. Without ``lmp`` on the PATH
+the LAMMPS runs are skipped with a message, and our numbers are still reported.
 """
 import argparse
 import json

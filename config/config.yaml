@@ -1,5 +1,5 @@
 # Study configuration. Every key carries its unit in its name (SI unless the suffix says
-# otherwise); src/soilimpact/config.py converts once to SI (`*_mm` -> `*_m`).
+# otherwise); src/soilimpact/stages/config.py converts once to SI (`*_mm` -> `*_m`).
 # Sources: paper = Jianqiu et al. (2024) Front. Mater. 11:1401018; docs/study.md = the study definition (cited by section).
 # The schema (workflow/schemas/config.schema.yaml) documents every key and is validated at
 # start-up; unknown keys are rejected.

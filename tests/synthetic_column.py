@@ -190,7 +190,7 @@ def settled_column(path=None, n_balls=505, column_radius_m=6e-3, r_min_m=0.95e-3
 
 
 def _si(mat):
-    from soilimpact.config import si
+    from soilimpact.stages.config import si
     return si(mat)
 
 

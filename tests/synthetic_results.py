@@ -1,9 +1,9 @@
 """Synthetic impact outputs (metrics.json, run.h5) for the figure, table and claim tests.
 
-Hand-made stand-ins for what the impact stage writes (soilimpact.impact), following its
+Hand-made stand-ins for what the impact stage writes (soilimpact.stages.impact), following its
 contract: ``synthetic_metrics`` gives the keys of metrics.json, ``write_synthetic_run`` a
-run.h5 with the layout read by soilimpact.results.read_snapshot and, with ``n_frames``,
-the /frames of the animation (soilimpact.animation.read_frames). They are test inputs
+run.h5 with the layout read by soilimpact.analysis.results.read_snapshot and, with ``n_frames``,
+the /frames of the animation (soilimpact.outputs.animation.read_frames). They are test inputs
 only: never results.
 """
 import json
@@ -18,7 +18,7 @@ VELOCITIES = [1.0, 2.0, 3.0, 4.0, 5.0]
 
 
 def eps1_by_hand(v, p):
-    """Eq. 12 written out again (not soilimpact.theory), |eps1|."""
+    """Eq. 12 written out again (not soilimpact.analysis.theory), |eps1|."""
     return (p["a"] / p["b"]) * (1.0 - math.exp(-p["b"] * math.sqrt(p["rho"] / p["a"]) * v))
 
 
@@ -253,7 +253,7 @@ CALIBRATION = {"sigma3_Pa": [0, 5000, 20000], "theory_sigma3_Pa": 0, "platen_spe
 def synthetic_calibration():
     """(tests, rate_tests, result) of a calibration: no fit unconfined (so the nearest
     confined fit stands in), hyperbolas at 5 and 20 kPa, and a rate check unconfined."""
-    from soilimpact.calibration import calibrate
+    from soilimpact.analysis.fits import calibrate
 
     tests = [synthetic_compression_test(0.0), synthetic_compression_test(5e3, 3e-8, 4e-5),
              synthetic_compression_test(2e4, 7e-9, 2.6e-5)]

@@ -380,7 +380,8 @@ def test_vectorized_law_gives_the_bits_of_linear_cbond(dp_mode):
     n = kn.KB
     for _ in range(50):
         buf = np.zeros(kn.NF * kn.KS)
-        f = lambda field: buf[field * kn.KS:field * kn.KS + n]
+        def f(field, buf=buf):
+            return buf[field * kn.KS:field * kn.KS + n]
         nrm = rng.normal(size=(3, n))
         nrm /= np.linalg.norm(nrm, axis=0)
         f(kn.F_NX)[:], f(kn.F_NY)[:], f(kn.F_NZ)[:] = nrm

@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from soilimpact.calibration import (calibrate, compression_test, cylinder_pressure,
-                                    fit_duncan_chang, hyperbola, rate_check)
+from soilimpact.analysis.fits import calibrate, fit_duncan_chang, hyperbola, rate_check
+from soilimpact.stages.calibration import compression_test, cylinder_pressure
+
 from synthetic_column import lattice_column
 
 CAL = {"sigma3_Pa": [0.0], "theory_sigma3_Pa": 0.0, "platen_speed_m_s": 0.01,

@@ -9,8 +9,15 @@ from pathlib import Path
 import pytest
 import yaml
 
-from soilimpact.config import (ConfigError, check_consistency, load_config, nominal_radii_mm,
-                               numbers_from_command_line, si, validate_schema)
+from soilimpact.stages.config import (
+    ConfigError,
+    check_consistency,
+    load_config,
+    nominal_radii_mm,
+    numbers_from_command_line,
+    si,
+    validate_schema,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config" / "config.yaml"
@@ -121,7 +128,8 @@ def test_unknown_keys_are_rejected_at_every_level(cfg, parent):
         load_config(bad)
 
 
-@pytest.mark.parametrize("dotted", ["seed", "theory.paper_rho", "column.n_balls", "settling.max_steps"])
+@pytest.mark.parametrize("dotted", ["seed", "theory.paper_rho", "column.n_balls",
+                                    "settling.max_steps"])
 def test_missing_keys_are_rejected(cfg, dotted):
     with pytest.raises(ConfigError, match=re.escape(f"{dotted}: missing")):
         load_config(without(cfg, dotted))
@@ -158,7 +166,7 @@ def test_schema_defaults_are_filled(tmp_path):
     }
     path = tmp_path / "schema.yaml"
     path.write_text(yaml.safe_dump(schema))
-    from soilimpact.config import validate_schema
+    from soilimpact.stages.config import validate_schema
 
     assert validate_schema({"n": 1}, path) == {"n": 1, "label": "x"}
 
@@ -167,14 +175,16 @@ def test_schema_defaults_are_filled(tmp_path):
 
 def test_too_few_balls_do_not_fit_the_mould(cfg):
     # 5 balls filling a 10 mm x 150 mm mould would be 25 mm wide (but thinner than a 30 mm layer)
-    with pytest.raises(ConfigError, match=r"^column\.radius_mm: mould radius 10 mm is narrower than the largest ball \(r_min [\d.]+ mm, r_max [\d.]+ mm"):
+    with pytest.raises(ConfigError, match=r"^column\.radius_mm: mould radius 10 mm is narrower "
+                       r"than the largest ball \(r_min [\d.]+ mm, r_max [\d.]+ mm"):
         check_consistency(with_value(cfg, "column.n_balls", 5))
 
 
 def test_balls_thicker_than_a_layer(cfg):
     # 150 balls: r_max ~ 3.9 mm fits the 10 mm mould but not a 150/20 = 7.5 mm layer
     bad = with_value(with_value(cfg, "column.n_balls", 150), "column.n_layers", 20)
-    with pytest.raises(ConfigError, match=r"^column\.n_balls: 150 balls .* cannot fit the mould volume at porosity [\d.]+"):
+    with pytest.raises(ConfigError, match=r"^column\.n_balls: 150 balls .* cannot fit the mould "
+                       r"volume at porosity [\d.]+"):
         check_consistency(bad)
 
 
@@ -190,9 +200,11 @@ def test_velocities_must_be_unique_output_names(cfg, velocities):
 
 
 def test_velocity_names_follow_the_wildcard(cfg):
-    assert load_config(with_value(cfg, "velocities_m_s", [0.5, 2.5, 5]))["velocities_m_s"] == [0.5, 2.5, 5]
+    loaded = load_config(with_value(cfg, "velocities_m_s", [0.5, 2.5, 5]))
+    assert loaded["velocities_m_s"] == [0.5, 2.5, 5]
     with pytest.raises(ConfigError, match=r"velocities_m_s: 1e-07"):
-        check_consistency(with_value(with_value(cfg, "velocities_m_s", [1e-7]), "theory.curve_v_max_m_s", 6.0))
+        check_consistency(with_value(with_value(cfg, "velocities_m_s", [1e-7]),
+                                     "theory.curve_v_max_m_s", 6.0))
 
 
 def test_curve_range_covers_the_velocities(cfg):
@@ -229,14 +241,16 @@ def test_si_converts_mm_keys_only(cfg):
     assert converted["dem"]["verlet_skin_m"] == pytest.approx(2e-4)
     assert not any(key.endswith("_mm") for key in keys_of(converted) if key)
     # everything else as it was, in the same order
-    assert list(converted["column"]) == [k.replace("_mm", "_m") if k.endswith("_mm") else k for k in cfg["column"]]
+    assert list(converted["column"]) == [k.replace("_mm", "_m") if k.endswith("_mm") else k
+                                         for k in cfg["column"]]
     assert converted["velocities_m_s"] == cfg["velocities_m_s"]
     assert converted["material"]["emod_Pa"] == cfg["material"]["emod_Pa"]
     assert converted["theory"] == cfg["theory"]
 
 
 def test_si_converts_lists_and_nested_dicts():
-    assert si({"a": {"gaps_mm": [1.0, 2.5]}, "b_m_s": 3}) == {"a": {"gaps_m": [0.001, 0.0025]}, "b_m_s": 3}
+    assert si({"a": {"gaps_mm": [1.0, 2.5]}, "b_m_s": 3}) == {"a": {"gaps_m": [0.001, 0.0025]},
+                                                             "b_m_s": 3}
 
 
 def test_si_refuses_a_collision():
@@ -250,7 +264,8 @@ def run_snakemake(config_path, workdir):
     snakemake = shutil.which("snakemake")
     assert snakemake, "snakemake is not installed"
     return subprocess.run(
-        [snakemake, "-s", str(REPO / "Snakefile"), "-d", str(workdir), "--configfile", str(config_path), "-n", "--cores", "1"],
+        [snakemake, "-s", str(REPO / "Snakefile"), "-d", str(workdir), "--configfile",
+         str(config_path), "-n", "--cores", "1"],
         capture_output=True,
         text=True,
         timeout=300,
@@ -289,7 +304,8 @@ def test_command_line_numeric_text_becomes_numbers_for_number_keys_only(cfg):
     merged = with_value(with_value(with_value(cfg, "velocities_m_s", ["1", "2.5", "6"]),
                                    "column.n_balls", "100"), "column.source_file", "12")
     converted = numbers_from_command_line(merged, given)
-    assert converted == ["velocities_m_s.0", "velocities_m_s.1", "velocities_m_s.2", "column.n_balls"]
+    assert converted == ["velocities_m_s.0", "velocities_m_s.1", "velocities_m_s.2",
+                         "column.n_balls"]
     assert merged["velocities_m_s"] == [1, 2.5, 6] and type(merged["velocities_m_s"][0]) is int
     assert merged["column"]["n_balls"] == 100 and merged["column"]["source_file"] == "12"
     validate_schema(merged)
@@ -332,7 +348,9 @@ def test_snakemake_adds_a_velocity_and_reruns_one_from_the_command_line(tmp_path
     packing.mkdir(parents=True)
     for name in ("column.h5", "qa.json"):
         (packing / name).write_text("")
-    rerun = run_snakemake_dry(tmp_path, "--forcerun", "impact", "--", "results_ci/impact/v2/metrics.json")
+    rerun = run_snakemake_dry(tmp_path, "--forcerun", "impact", "--",
+                              "results_ci/impact/v2/metrics.json")
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     assert planned_impacts(rerun.stdout) == ["2"]
-    assert re.search(r"^impact\s+1$", rerun.stdout, re.M) and re.search(r"^total\s+1$", rerun.stdout, re.M)
+    assert re.search(r"^impact\s+1$", rerun.stdout, re.M)
+    assert re.search(r"^total\s+1$", rerun.stdout, re.M)

@@ -22,7 +22,8 @@ MAX_LINES = {"README.md": 300, "benchmarks/README.md": 400}
 # file, which the search covers too, does not match itself)
 SHELF = (r"S[T]UDY\.md|S[T]UDY (§|section|\\u00a7)|shared S[T]UDY|\.\.[/]shared"
          r"|(^|[^A-Za-z0-9_.])shared[/](bench|paper|reference|hooks|S[T]UDY)"
-         r"""|["']share[d]["'], *["'](bench|paper|reference)["']""")   # os.path.join(.., "shared", ..)
+         # os.path.join(.., "shared", ..)
+         r"""|["']share[d]["'], *["'](bench|paper|reference)["']""")
 
 
 def _git(*args):

@@ -8,17 +8,34 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from soilimpact import claims
-from soilimpact.animation import read_frames, write_animation
-from soilimpact.figures import (column_frame, outside_frame, plot_fig4, plot_fig5, plot_fig6,
-                                plot_speed_penetration, read_state, strengthless_fit_frame)
-from soilimpact.provenance import read_pins, write_provenance
-from soilimpact.results import load_metrics, read_snapshot
-from soilimpact.tables import check_table1, comparison_frame, write_claims, write_comparison
-from soilimpact.theory import table1
+from soilimpact.analysis import claims
+from soilimpact.analysis.results import load_metrics, read_snapshot
+from soilimpact.analysis.theory import table1
+from soilimpact.outputs.animation import read_frames, write_animation
+from soilimpact.outputs.figures.fig4_shapes import (
+    column_frame,
+    outside_frame,
+    plot_fig4,
+    read_state,
+)
+from soilimpact.outputs.figures.fig5_fig6 import plot_fig5, plot_fig6
+from soilimpact.outputs.figures.speed_penetration import (
+    plot_speed_penetration,
+    strengthless_fit_frame,
+)
+from soilimpact.outputs.tables import check_table1, comparison_frame, write_claims, write_comparison
+from soilimpact.stages.provenance import read_pins, write_provenance
 
-from synthetic_results import (PAPER, SI, VELOCITIES, eps1_by_hand, ratio_by_hand,
-                               synthetic_metrics, write_metrics, write_synthetic_run)
+from synthetic_results import (
+    PAPER,
+    SI,
+    VELOCITIES,
+    eps1_by_hand,
+    ratio_by_hand,
+    synthetic_metrics,
+    write_metrics,
+    write_synthetic_run,
+)
 
 PNG = b"\x89PNG\r\n\x1a\n"
 L0 = 150.0
@@ -399,9 +416,10 @@ def test_provenance_lists_versions_and_config(tmp_path):
 
 # -------------------------------------------------- against the real impact stage
 def test_outputs_of_a_real_short_impact(tmp_path):
-    """The readers, figures and tables accept what soilimpact.impact actually writes
+    """The readers, figures and tables accept what soilimpact.stages.impact actually writes
     (a tiny lattice column, as in test_impact.py): the contract, not a copy of it."""
-    from soilimpact.impact import impact_job
+    from soilimpact.stages.impact import impact_job
+
     from synthetic_column import DEM, MATERIAL, lattice_column
 
     tiny_impact = {"impactor_shape": "clump", "impactor_radius_mm": 8.0,
@@ -454,7 +472,8 @@ def test_report_captions_render_cleanly(tmp_path):
                              for c in ("Figures", "Tables", "Provenance", "Calibration"))
     captions = sorted((repo / "workflow" / "report").glob("*.rst"))
     assert {"workflow.rst", "fig4.rst", "fig5.rst", "fig6.rst", "comparison.rst", "claims.rst",
-            "provenance.rst", "speed_penetration.rst", "animation.rst"} <= {p.name for p in captions}
+            "provenance.rst", "speed_penetration.rst", "animation.rst"} <= {p.name
+                                                                             for p in captions}
     for path in captions:
         text = env.from_string(path.read_text() + links).render(snakemake=snakemake)
         warnings = io.StringIO()

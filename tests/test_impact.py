@@ -1,4 +1,4 @@
-"""The impact stage (soilimpact.impact): impactor builders and a short impact on a tiny
+"""The impact stage (soilimpact.stages.impact): impactor builders and a short impact on a tiny
 synthetic column (tests/synthetic_column.py), end to end through the output files."""
 import json
 import math
@@ -8,10 +8,11 @@ import h5py
 import numpy as np
 import pytest
 
-from soilimpact import impact as imp_mod
-from soilimpact.config import si
 from soilimpact.dem import ContactParams, Simulation
 from soilimpact.dem.io import load_state
+from soilimpact.stages import impact as imp_mod
+from soilimpact.stages.config import si
+from soilimpact.stages.impact import run as impact_run
 
 from synthetic_column import DEM, MATERIAL, lattice_column
 
@@ -94,7 +95,7 @@ def test_clump_impactor_mass_centre_face_and_bonds_kept(column_file):
     assert int(m.pair_bonded.sum()) == n_bonds
     # principal moments near a solid cylinder's, M(3R^2 + T^2)/12 twice and M R^2 / 2 once
     # (a little less: this small clump's jagged rim lies within R), body axis 3 along z
-    I = m.binertia_kg_m2[imp.body]
+    I = m.binertia_kg_m2[imp.body]  # noqa: E741 (the inertia tensor's usual name)
     M, Rr, T = 0.003, 0.008, 0.004
     assert I[0] == I[1] and I[2] > I[0]
     assert I[2] == pytest.approx(M * Rr ** 2 / 2, rel=0.25)
@@ -165,7 +166,7 @@ def test_momentum_change_equals_contact_impulse(short_impact):
         ts = {k: f["timeseries"][k][()] for k in f["timeseries"]}
         mass = json.loads(f.attrs["impactor"])["mass_kg"]
     dp = mass * (ts["impactor_vz_m_s"][-1] - ts["impactor_vz_m_s"][0])
-    from soilimpact.measure import impulse
+    from soilimpact.analysis.measure import impulse
     J = impulse(ts["time_s"], ts["impactor_force_z_N"])
     assert dp > 0
     assert J == pytest.approx(dp, rel=0.03)
@@ -362,8 +363,8 @@ def test_reaching_the_automatic_cap_fails_the_job_and_a_raised_cap_resumes(gas_f
     path, meta = gas_file
     paths = [tmp_path / f for f in ("m.json", "r.h5", "r.xdmf")]
     ckpt = tmp_path / "run.ckpt.h5"
-    monkeypatch.setattr(imp_mod, "CAP_LENGTH_TIMES", 0.1)
-    monkeypatch.setattr(imp_mod, "CAP_TRANSIT_TIMES", 0.0)
+    monkeypatch.setattr(impact_run, "CAP_LENGTH_TIMES", 0.1)   # read by run.auto_max_time_s
+    monkeypatch.setattr(impact_run, "CAP_TRANSIT_TIMES", 0.0)
     with pytest.raises(imp_mod.ImpactCapError, match=r"impact\.max_time_s.*resumes"):
         imp_mod.impact_job(path, 2.0, MATERIAL, _gas_impact(meta), DEM, *paths,
                            sample_steps=50, checkpoint_path=ckpt)

@@ -1,4 +1,4 @@
-"""The layout check (soilimpact.layout) on hand-made figures, and on every figure the
+"""The layout check (soilimpact.outputs.layout) on hand-made figures, and on every figure the
 study makes, drawn from synthetic results (tests/synthetic_results.py): no two texts
 overlap, no text leaves the figure or lies over another panel, no legend covers data, and
 every axis label carries a unit."""
@@ -6,12 +6,26 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from soilimpact import figures, layout, plots, sweeps
-from soilimpact.animation import animation_figure, read_frames
-from soilimpact.figures import new_figure
+from soilimpact.outputs import layout, sweeps
+from soilimpact.outputs.animation import animation_figure, read_frames
+from soilimpact.outputs.figures import (
+    calibration,
+    fig2_theory,
+    fig4_shapes,
+    fig5_fig6,
+    inverse,
+    speed_penetration,
+)
+from soilimpact.outputs.figures.render import new_figure
 
-from synthetic_results import (PAPER, SI, VELOCITIES, synthetic_calibration, synthetic_metrics,
-                               write_synthetic_run)
+from synthetic_results import (
+    PAPER,
+    SI,
+    VELOCITIES,
+    synthetic_calibration,
+    synthetic_metrics,
+    write_synthetic_run,
+)
 
 CAL = {"a": 7.14e-9, "b": 2.63e-5, "rho": 1800.0, "sigma3_Pa": 20000.0}
 EPS = [0.05, 0.09, 0.14, 0.2, 0.26]
@@ -109,16 +123,17 @@ def study(tmp_path_factory):
 
 def test_fig2_layout(study):
     tmp, _, _ = study
-    layout.check_layout(plots.plot_fig2(PAPER, SI, VELOCITIES, 6.0, tmp / "f2.png", tmp / "f2.pdf"))
+    layout.check_layout(fig2_theory.plot_fig2(PAPER, SI, VELOCITIES, 6.0, tmp / "f2.png",
+                                              tmp / "f2.pdf"))
 
 
 @pytest.mark.parametrize("calibrated", [CAL, None])
 def test_fig5_and_fig6_layout(study, calibrated):
     tmp, metrics, _ = study
-    fig5 = figures.plot_fig5(metrics, PAPER, SI, 6.0, 150.0, tmp / "f5.png", tmp / "f5.pdf",
+    fig5 = fig5_fig6.plot_fig5(metrics, PAPER, SI, 6.0, 150.0, tmp / "f5.png", tmp / "f5.pdf",
                              calibrated=calibrated, calibrated_note="synthetic: no fit",
                              md_path=tmp / "f5.md")
-    fig6 = figures.plot_fig6(metrics, PAPER, SI, 6.0, tmp / "f6.png", tmp / "f6.pdf",
+    fig6 = fig5_fig6.plot_fig6(metrics, PAPER, SI, 6.0, tmp / "f6.png", tmp / "f6.pdf",
                              calibrated=calibrated, calibrated_note="synthetic: no fit",
                              md_path=tmp / "f6.md")
     for fig in (fig5, fig6):
@@ -128,10 +143,10 @@ def test_fig5_and_fig6_layout(study, calibrated):
 
 def test_fig4_layout(study):
     tmp, metrics, runs = study
-    zero = [figures.read_state(r, "zero_velocity") for r in runs]
-    final = [figures.read_state(r, "final") for r in runs]
+    zero = [fig4_shapes.read_state(r, "zero_velocity") for r in runs]
+    final = [fig4_shapes.read_state(r, "final") for r in runs]
     final[2] = None                                      # a run without a residual state
-    fig = figures.plot_fig4(zero, final, metrics[:5], tmp / "f4.png", tmp / "f4.pdf")
+    fig = fig4_shapes.plot_fig4(zero, final, metrics[:5], tmp / "f4.png", tmp / "f4.pdf")
     layout.check_layout(fig)
     # one scale: every panel has the same limits and the same size on the page
     panels = [ax for ax in fig.get_axes() if ax.get_xlabel() == "x (mm)"]
@@ -143,15 +158,15 @@ def test_fig4_layout(study):
 
 def test_speed_penetration_layout(study):
     tmp, metrics, _ = study
-    layout.check_layout(figures.plot_speed_penetration(
+    layout.check_layout(speed_penetration.plot_speed_penetration(
         metrics[:5], 0.085, 1800.0, 0.01, tmp / "s.png", tmp / "s.pdf", tmp / "s.csv",
         tmp / "s.md", "test"))
 
 
 def test_calibration_layout(tmp_path):
     tests, rate, result = synthetic_calibration()
-    fig = figures.plot_calibration(tests, result, tmp_path / "c.png", tmp_path / "c.pdf",
-                                   rate_tests=rate)
+    fig = calibration.plot_calibration(tests, result, tmp_path / "c.png", tmp_path / "c.pdf",
+                                       rate_tests=rate)
     layout.check_layout(fig)
     assert not sentences_on(fig)
 
@@ -167,8 +182,8 @@ def test_inverse_layout(tmp_path):
             per[name] = [dict(synthetic_metrics(v, 0.3 / t ** 0.2 * v, 0.7), eps1_at_end=0.25 * v,
                               d0_over_d_at_end=0.75) for v in (1.0, 2.0)]
     frame = sweeps.inverse_frame(info, per, table1)
-    layout.check_layout(sweeps.plot_inverse(frame, per, table1, tmp_path / "i.png",
-                                            tmp_path / "i.pdf"))
+    layout.check_layout(inverse.plot_inverse(frame, per, table1, tmp_path / "i.png",
+                                             tmp_path / "i.pdf"))
 
 
 def test_animation_frame_layout(study):

@@ -1,10 +1,11 @@
-"""Measurements of STUDY §4 (soilimpact.measure) on hand-made states with known answers."""
+"""Measurements of docs/study.md §4 (soilimpact.analysis.measure) on hand-made states with
+known answers."""
 import math
 
 import numpy as np
 import pytest
 
-from soilimpact import measure
+from soilimpact.analysis import measure
 
 R = 1e-3                  # ball radius of the hand-made lattices
 S = 2 * R * (1 - 1e-6)    # lattice spacing: neighbours overlap by 2 nm (robustly "touching")

@@ -6,9 +6,9 @@ import pandas as pd
 import pytest
 
 import soilimpact
-from soilimpact.atomic import atomic_write
-from soilimpact.plots import plot_fig2
-from soilimpact.tables import write_table1
+from soilimpact.outputs.figures.fig2_theory import plot_fig2
+from soilimpact.outputs.tables import write_table1
+from soilimpact.stages.atomic import atomic_write
 
 PAPER = {"a": 0.11, "b": 0.17, "rho": 1.8}
 SI = {"a": 1.1e-7, "b": 1.7e-7, "rho": 1800.0}

@@ -1,10 +1,8 @@
-"""Sample preparation (soilimpact.packing): geometry helpers, imported packings, and a
+"""Sample preparation (soilimpact.stages.packing): geometry helpers, imported packings, and a
 packing killed mid-run (SIGKILL) and resumed that ends bit-identical to an uninterrupted one.
 """
-import copy
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -16,11 +14,16 @@ import numpy as np
 import pytest
 import yaml
 
-from soilimpact.config import load_config
 from soilimpact.dem import Model
-from soilimpact.packing import (IMPORT_TOLERANCE_OF_RADIUS, distribute_in_cylinder,
-                                porosity_profile, radius_range, read_packing_table,
-                                undercompaction_heights)
+from soilimpact.stages.config import load_config
+from soilimpact.stages.packing import (
+    IMPORT_TOLERANCE_OF_RADIUS,
+    distribute_in_cylinder,
+    porosity_profile,
+    radius_range,
+    read_packing_table,
+    undercompaction_heights,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -98,7 +101,8 @@ def test_imported_packing_beyond_the_tolerance_is_refused_naming_the_ball(tmp_pa
         read_packing_table(f, 0.01)
     text = str(err.value)
     assert str(f) in text and "1 ball reaches past the mould radius" in text
-    assert "line 3" in text and f"{over * 1e6:.3g} um" in text and "IMPORT_TOLERANCE_OF_RADIUS" in text
+    assert "line 3" in text and f"{over * 1e6:.3g} um" in text
+    assert "IMPORT_TOLERANCE_OF_RADIUS" in text
     f.write_text("0 0 0.0009 0.001\n")                   # 0.1 of its radius into the floor
     with pytest.raises(ValueError, match=r"below the floor z = 0 .* line 1 .* 100 um = 0.1 of"):
         read_packing_table(f, 0.01)
@@ -138,7 +142,8 @@ def _cloud(n, porosity=0.70, mould_r_m=0.01, seed=20240626):
     rng = np.random.default_rng(seed)
     rmin, rmax = radius_range(5225, 0.01, 0.15, 0.40, 1.3)
     radii = rng.uniform(rmin, rmax, n)
-    h = np.sum(4 / 3 * np.pi * radii ** 3) / (1 - porosity) / (math.pi * (mould_r_m - radii.max()) ** 2)
+    h = (np.sum(4 / 3 * np.pi * radii ** 3) / (1 - porosity)
+         / (math.pi * (mould_r_m - radii.max()) ** 2))
     return rng, radii, mould_r_m, 0.004, 0.004 + h
 
 
@@ -184,10 +189,11 @@ def test_distribute_refuses_a_slab_too_full():
 RUNNER = """
 import json, logging, sys
 logging.basicConfig(level=logging.INFO, stream=sys.stdout)
-from soilimpact.config import load_config
-from soilimpact.packing import run_packing
+from soilimpact.stages.config import load_config
+from soilimpact.stages.packing import run_packing
 cfg = load_config(json.load(open(sys.argv[1])))
-run_packing(cfg, sys.argv[2], sys.argv[3], checkpoint_path=sys.argv[4] if len(sys.argv) > 4 else None)
+run_packing(cfg, sys.argv[2], sys.argv[3],
+            checkpoint_path=sys.argv[4] if len(sys.argv) > 4 else None)
 """
 
 
@@ -263,8 +269,8 @@ def test_killed_packing_resumes_bit_identical(tmp_path):
 def test_wall_time_of_a_checkpointed_run_is_its_own(tmp_path):
     """qa wall_s of an uninterrupted run that wrote checkpoints is at most the time it
     took (it once added the time of its own last checkpoint again)."""
-    from soilimpact.config import si
-    from soilimpact.packing import make_column
+    from soilimpact.stages.config import si
+    from soilimpact.stages.packing import make_column
     cfg = tiny_config(tmp_path)
     cfg["dem"]["checkpoint_interval_steps"] = 1000
     ckpt = tmp_path / "col.ckpt.h5"
@@ -295,8 +301,8 @@ def test_reduced_config_packing_meets_the_acceptance_criteria():
     0.0201 from the column's on an AMD EPYC guest (below 0.02 on the Intel one; the two
     CPUs' packings differ at the last bits and then diverge): the sampling noise of layers
     this small."""
-    from soilimpact.config import si
-    from soilimpact.packing import make_column
+    from soilimpact.stages.config import si
+    from soilimpact.stages.packing import make_column
     cfg = load_config(REPO / "config" / "ci.yaml")
     col = cfg["column"]
     _, qa = make_column(si(cfg))

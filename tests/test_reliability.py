@@ -18,8 +18,8 @@ import h5py
 import numpy as np
 import pytest
 
-from soilimpact import impact as imp_mod
 from soilimpact.dem.io import StateFileError
+from soilimpact.stages import impact as imp_mod
 
 from synthetic_column import DEM, MATERIAL, lattice_column
 
@@ -39,19 +39,20 @@ V0 = 1.0
 RUNNER = """
 import json, logging, os, signal, sys
 logging.basicConfig(level=logging.INFO, stream=sys.stdout)
-from soilimpact import impact as I
+from soilimpact.stages import impact as I
+from soilimpact.stages.checkpoint import Checkpointer
 column, out, ckpt, kill_stage, kill_nth = sys.argv[1:6]
 cfg = json.loads(sys.argv[6])
 if kill_stage:
     seen = [0]
-    save = I.ImpactCheckpointer.save
-    def save_then_die(self, sim, prog, extra):
+    save = Checkpointer.save
+    def save_then_die(self, sim, prog, extra=None):
         save(self, sim, prog, extra)
         if prog["stage"] == kill_stage:
             seen[0] += 1
             if seen[0] >= int(kill_nth):
                 os.kill(os.getpid(), signal.SIGKILL)
-    I.ImpactCheckpointer.save = save_then_die
+    Checkpointer.save = save_then_die
 I.impact_job(column, cfg["v0"], cfg["material"], cfg["impact"], cfg["dem"],
              os.path.join(out, "metrics.json"), os.path.join(out, "run.h5"),
              os.path.join(out, "run.xdmf"), sample_steps=cfg["sample_steps"],

@@ -36,7 +36,6 @@ import h5py
 import numpy as np
 import pytest
 import yaml
-
 from test_workflow import tiny_study
 
 REPO = Path(__file__).resolve().parents[1]
@@ -404,8 +403,8 @@ def differences(out_a, out_b):
                 if not _same(aa, ab):
                     keys = [k for k in aa.keys() | ab.keys() if not _same(aa.get(k), ab.get(k))]
                     diffs.append(f"{rel}:{name} attributes {keys}")
-                if da is not None and not np.array_equal(np.asarray(da), np.asarray(db),
-                                                         equal_nan=np.asarray(da).dtype.kind == "f"):
+                if da is not None and not np.array_equal(
+                        np.asarray(da), np.asarray(db), equal_nan=np.asarray(da).dtype.kind == "f"):
                     diffs.append(f"{rel}:{name} data")
         elif rel.suffix == ".json":
             ja = _norm(json.loads(a.read_text()), out_a)

@@ -4,8 +4,14 @@ import math
 import pandas as pd
 import pytest
 
-from soilimpact.sweeps import (inverse_frame, inverse_verdict, plot_inverse, sensitivity_frame,
-                               write_inverse, write_sensitivity)
+from soilimpact.outputs.figures.inverse import plot_inverse
+from soilimpact.outputs.sweeps import (
+    inverse_frame,
+    inverse_verdict,
+    sensitivity_frame,
+    write_inverse,
+    write_sensitivity,
+)
 
 TABLE1 = pd.DataFrame({"group": ["paper"] * 2, "v0_m_s": [1.0, 2.0], "eps1": [0.322, 0.484],
                        "d0_over_d": [0.721, 0.509]})

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from soilimpact import theory
+from soilimpact.analysis import theory
 
 PAPER = dict(a=0.11, b=0.17, rho=1.8)  # paper §2.3, as printed
 SI = dict(a=1.1e-7, b=1.7e-7, rho=1800.0)  # 0.11 and 0.17 MPa^-1, 1800 kg/m^3
@@ -46,7 +46,8 @@ def rk4_eq9(v0, a, b, rho, n_steps=2000):
     return eps
 
 
-@pytest.mark.parametrize("params, convention", [(PAPER, "paper"), (SI, "si"), (dict(a=0.3, b=2.0, rho=5.0), "paper")])
+@pytest.mark.parametrize("params, convention", [(PAPER, "paper"), (SI, "si"),
+                                                (dict(a=0.3, b=2.0, rho=5.0), "paper")])
 @pytest.mark.parametrize("v0", [0.5, 1.0, 3.0, 5.0])
 def test_closed_form_matches_numerical_integration_of_eq9(params, convention, v0):
     eps_numeric = rk4_eq9(v0, **params)
@@ -58,8 +59,10 @@ def test_closed_form_matches_numerical_integration_of_eq9(params, convention, v0
 def test_b_zero_is_the_linear_limit_exactly():
     v = np.array([0.0, 0.5, 1.0, 5.0, 40.0])
     expected = v * math.sqrt(PAPER["rho"] * PAPER["a"])
-    np.testing.assert_array_equal(theory.axial_strain(v, PAPER["a"], 0.0, PAPER["rho"], "paper"), expected)
-    np.testing.assert_allclose(theory.axial_strain(v, PAPER["a"], 1e-9, PAPER["rho"], "paper"), expected, rtol=1e-7)
+    np.testing.assert_array_equal(theory.axial_strain(v, PAPER["a"], 0.0, PAPER["rho"], "paper"),
+                                  expected)
+    np.testing.assert_allclose(theory.axial_strain(v, PAPER["a"], 1e-9, PAPER["rho"], "paper"),
+                               expected, rtol=1e-7)
     assert theory.eps1_asymptote(PAPER["a"], 0.0, "paper") == math.inf
 
 
@@ -88,8 +91,10 @@ def test_eq17_by_hand_at_2_m_s():
     #   |eps1| = (0.11/0.17) (1 - exp(-1.375368)) = 0.647059 * 0.747253 = 0.483517
     #   rho v^2 (a + b|eps1|) = 7.2 * (0.11 + 0.082198) = 1.383825
     #   d0/d = sqrt(0.483517 / (0.483517 + 1.383825)) = sqrt(0.258933) = 0.508855
-    assert theory.axial_strain(2.0, **PAPER, convention="paper") == pytest.approx(0.483517, abs=1e-6)
-    assert theory.end_diameter_ratio(2.0, **PAPER, convention="paper") == pytest.approx(0.508855, abs=1e-6)
+    assert theory.axial_strain(2.0, **PAPER, convention="paper") == pytest.approx(0.483517,
+                                                                                 abs=1e-6)
+    assert theory.end_diameter_ratio(2.0, **PAPER, convention="paper") == pytest.approx(
+        0.508855, abs=1e-6)
 
 
 @pytest.mark.parametrize("params, convention", [(PAPER, "paper"), (SI, "si")])
@@ -100,7 +105,8 @@ def test_eq17_equals_eq16_with_eq7(params, convention):
     eps = theory.axial_strain(v, a, b, rho, convention)
     sigma1 = eps / (a + b * eps)
     np.testing.assert_allclose(
-        theory.end_diameter_ratio(v, a, b, rho, convention), np.sqrt(sigma1 / (sigma1 + rho * v**2)), rtol=1e-13
+        theory.end_diameter_ratio(v, a, b, rho, convention),
+        np.sqrt(sigma1 / (sigma1 + rho * v**2)), rtol=1e-13
     )
 
 
@@ -249,7 +255,8 @@ def test_fit_recovers_a_known_decay_length(model, closed_form):
     assert fit["rms_residual"] == pytest.approx(0.02, rel=0.3)
     # the other limit fits the same curve worse
     other = "snowplow" if model == "thrown_aside" else "thrown_aside"
-    assert theory.fit_decay_length(x, closed_form(x, v0, lam), v0, model=other)["rms_residual"] > 0.01
+    worse = theory.fit_decay_length(x, closed_form(x, v0, lam), v0, model=other)
+    assert worse["rms_residual"] > 0.01
 
 
 def test_fit_without_slowing_and_bad_input():

@@ -4,8 +4,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from soilimpact.config import ConfigError, load_config
-from soilimpact.variants import (STUDY, canonical, deep_merge, packing_owner, study_variants)
+from soilimpact.stages.config import ConfigError, load_config
+from soilimpact.stages.variants import STUDY, canonical, deep_merge, packing_owner, study_variants
 
 REPO = Path(__file__).resolve().parents[1]
 OVERLAYS = REPO / "config" / "overlays"

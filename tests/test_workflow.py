@@ -193,7 +193,7 @@ def test_replicates_are_independent_packings_in_the_table(study):
 
 def test_sensitivity_and_inverse_targets_plan_every_variant(study):
     _, cfg, cfgfile = study
-    from soilimpact.variants import canonical, packing_owner, study_variants
+    from soilimpact.stages.variants import canonical, packing_owner, study_variants
     v = study_variants(cfg, REPO / "config" / "overlays")
     runs = {c for n, c in canonical(v, cfg).items() if v[n]["kind"] != "replicate" and c}
     packings = {packing_owner(v, cfg, n) for n in runs} - {""}

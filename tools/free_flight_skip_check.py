@@ -14,7 +14,8 @@ Runs one velocity on a column several times:
 
 For each metric it reports the skip-like runs (skip + noise) as mean +- standard deviation,
 the no-skip value and its z-score, and the no-skip deviation |no_skip - skip| against the
-largest deviation of a noise run from the skip run. Verdict "within noise": |z| <= 3. The contact law is the column file's own (its config's material section) unless
+largest deviation of a noise run from the skip run. Verdict "within noise": |z| <= 3. The
+contact law is the column file's own (its config's material section) unless
 --config-material is given, so that a column packed with other bond semantics is impacted
 with the law it was made with.
 """
@@ -49,7 +50,7 @@ RUNS = {  # name: (free_flight_skip, clearance_m, axis_xy_m)
 
 def _one(args):
     name, column, v0, material, impact, dem, skip, clearance, axis, workdir = args
-    from soilimpact.impact import impact_job
+    from soilimpact.stages.impact import impact_job
     imp = dict(impact, free_flight_skip=skip)
     t = time.perf_counter()
     m = impact_job(column, v0, material, imp, dem, os.path.join(workdir, f"{name}.json"),
@@ -70,8 +71,8 @@ def main(argv=None):
     ap.add_argument("--keep", default=None, help="folder to keep the runs' files in")
     a = ap.parse_args(argv)
 
-    from soilimpact.config import load_config
     from soilimpact.dem.io import load_state
+    from soilimpact.stages.config import load_config
     cfg = load_config(a.config)
     _, meta, _ = load_state(a.column)
     material = cfg["material"]

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Copy a finished study's figures and tables into docs/results/ with what produced them.
 
-Usage: python tools/snapshot_results.py [OUTDIR=results] [DEST=docs/results] [CONFIG=config/config.yaml] [CORES=2]
+Usage: python tools/snapshot_results.py [OUTDIR=results] [DEST=docs/results]
+                                        [CONFIG=config/config.yaml] [CORES=2]
 
 Run it after `snakemake` (rule all) and, for their tables, `snakemake sensitivity inverse`.
 
@@ -9,12 +10,12 @@ Writes DEST/README.md listing the command, the code version recorded by every jo
 packing's and each impact's wall time and steps (the configuration and package versions
 are in DEST/provenance.txt), so a reader sees the outcome of a run without running anything.
 """
+import datetime as dt
 import json
+import re
 import shutil
 import sys
 from pathlib import Path
-
-import yaml
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results")
 dest = Path(sys.argv[2] if len(sys.argv) > 2 else "docs/results")
@@ -27,7 +28,11 @@ for rel in ("figures/fig2_theory.png", "figures/fig4_shapes.png", "figures/fig5_
             "tables/claims.md", "tables/claims.csv", "theory/table1.md", "packing/qa.json",
             "provenance.txt", "calibration/duncan_chang.json", "calibration/duncan_chang.png",
             "tables/sensitivity.md", "tables/sensitivity.csv", "tables/inverse_sweep.md",
-            "tables/inverse_sweep.csv", "figures/inverse_sweep.png"):
+            "tables/inverse_sweep.csv", "figures/inverse_sweep.png",
+            "figures/fig5_axial.md", "figures/fig6_lateral.md",
+            "figures/speed_penetration.png", "tables/strengthless_fit.md",
+            "tables/strengthless_fit.csv", "figures/animation_v1.gif",
+            "figures/animation_v5.gif"):
     src = out / rel
     if src.is_file():
         shutil.copy2(src, dest / src.name)
@@ -39,7 +44,30 @@ for m in sorted(out.glob("impact/v*/metrics.json"), key=lambda p: float(p.parent
     d = json.loads(m.read_text())
     shutil.copy2(m, dest / f"metrics_{m.parent.name}.json")
     versions.add(d.get("code_version"))
-    rows.append(f"| {d['v0_m_s']:g} | {d['wall_s']:.0f} | {d['steps']} | {d.get('stop_reason')} |")
+    tz = d.get("time_to_zero_velocity_s")
+    end = d["time_end_s"] - d["time_first_contact_s"]
+    rows.append(f"| {d['v0_m_s']:g} | {d['wall_s']:.0f} | {d['steps']} | "
+                f"{'n/a' if tz is None else f'{tz * 1e3:.1f}'} | {end * 1e3:.1f} | "
+                f"{d.get('stop_reason')} |")
+# per-stage wall times from the rule logs' time stamps (rulelog: first and last line)
+STAMP = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d),(\d{3}) ")
+
+
+def _span(log):
+    stamps = [dt.datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S")
+              + dt.timedelta(milliseconds=int(m.group(2)))
+              for m in map(STAMP.match, log.read_text(errors="replace").splitlines()) if m]
+    return (min(stamps), max(stamps)) if stamps else None
+
+
+spans = {str(p.relative_to(out / "logs").with_suffix("")): _span(p)
+         for p in sorted((out / "logs").rglob("*.log"))}
+spans = {k: v for k, v in spans.items() if v is not None and not k.startswith("variants")}
+stage_rows = [f"| {k} | {(b - a).total_seconds() / 60:.1f} |"
+              for k, (a, b) in sorted(spans.items(), key=lambda kv: kv[1][0])
+              if (b - a).total_seconds() >= 5]
+total_min = ((max(b for _, b in spans.values()) - min(a for a, _ in spans.values()))
+             .total_seconds() / 60) if spans else float("nan")
 title = "full-scale" if config_name == "config/config.yaml" else f"`{config_name}`"
 # the sensitivity and inverse-sweep tables come from targets of their own, not `rule all`
 extra = [t for t, rel in (("sensitivity", "tables/sensitivity.md"),
@@ -54,7 +82,12 @@ lines = [f"# Results of a {title} run", "",
          f"- packing: {qa['n_balls']} balls, height {qa['height_mm']:.2f} mm, mass "
          f"{qa['mass_kg']:.4f} kg, porosity {qa['porosity']:.3f}, aratio {qa['aratio']:.2e}, "
          f"{qa['steps']} steps, wall {qa['wall_s']:.0f} s", "",
-         "| v0 (m/s) | impact wall s | steps | stop |", "|---|---|---|---|", *rows, "",
+         "| v0 (m/s) | impact wall s | steps | first contact to zero velocity, ms | to the end, ms "
+         "| stop |", "|---|---|---|---|---|---|", *rows, "",
+         f"Wall time of the whole run (first job's start to last job's end, {cores} cores): "
+         f"**{total_min:.1f} min**. Each job (rule log, minutes; jobs of 5 s or more, in the "
+         "order they started; jobs ran side by side):", "",
+         "| job | wall min |", "|---|---|", *stage_rows, "",
          "Files: " + ", ".join(copied), "",
          "The full configuration and package versions are in `provenance.txt`."]
 (dest / "README.md").write_text("\n".join(lines) + "\n")

@@ -67,6 +67,10 @@ import time
 
 import numpy as np
 
+# The engine (and so numba) is imported inside the functions that run it, not here:
+# benchmarks/run_w.py and corun.py import this module for WORKLOADS and workload_dir in a
+# driver process that must not load numba.
+
 KN_N_M = 1.8e5
 GAMMA_N_PER_S = 5.93e4
 FRIC = 0.5
@@ -113,14 +117,14 @@ def load_packing(path, n_max=None):
 
 
 def workload_params():
-    from soilimpact.dem import ContactParams
+    from soilimpact.dem import ContactParams  # deferred: no numba at import
     return ContactParams(emod_Pa=0.0, ks_over_kn=1.0, fric=FRIC, dp_nratio=0.0, dp_sratio=0.0,
                          dp_mode=0, kn_const_N_m=KN_N_M, ks_const_N_m=KN_N_M,
                          gamma_n_per_s=GAMMA_N_PER_S)
 
 
 def workload_model(pos_m, radius_m, box_m):
-    from soilimpact.dem import Model
+    from soilimpact.dem import Model  # deferred: no numba at import
     m = Model()
     m.add_balls(pos_m, radius_m, density_kg_m3=DENSITY_KG_M3)
     L = float(box_m)
@@ -133,14 +137,14 @@ def workload_model(pos_m, radius_m, box_m):
 
 
 def workload_simulation(model, threads=1):
-    from soilimpact.dem import Simulation
+    from soilimpact.dem import Simulation  # deferred: no numba at import
     return Simulation(model, workload_params(), gravity_m_s2=(0.0, 0.0, -9.81), dt_s=DT_S,
                       skin_m=SKIN_M, threads=threads)
 
 
 def run_benchmark(packing, steps, threads=1, box_m=0.02, n_max=None, warmup_steps=20):
     """Run the workload; returns the result dict (see the module docstring)."""
-    import numba
+    import numba  # deferred: no numba at import
     threads = int(threads)
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     t0 = time.perf_counter()
@@ -182,14 +186,15 @@ def _threading_layer(threads):
     if threads <= 1:
         return "none"
     try:
-        import numba
+        import numba  # deferred: no numba at import
         return numba.threading_layer()
     except ValueError:
         return "unknown"
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m soilimpact.bench", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m soilimpact.bench",
+                                 description=__doc__.split("\n")[0])
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--workload", choices=sorted(WORKLOADS),
                      help="a workload of benchmarks/workloads/ (its packing, box and steps)")

@@ -1,4 +1,4 @@
-# Duncan-Chang a, b measured on the study's DEM material (issue 8; soilimpact.calibration):
+# Duncan-Chang a, b measured on the study's DEM material (issue 8; soilimpact.stages.calibration):
 # virtual compression tests of the settled column, one job per confining stress, then the
 # fit eps/(sigma1 - sigma3) = a + b eps and its figure. Needs out() from common.smk.
 

@@ -1,13 +1,50 @@
 # Shared helpers of all rule files. No rules here.
 import os
+import re
+
+from soilimpact.stages.variants import STUDY, canonical, packing_owner, study_variants
 
 OUTDIR = config["outdir"]
 
 
 def out(path):
-    """Path of an output under the study's outdir (STUDY §5)."""
+    """Path of an output under the study's outdir (docs/study.md §5)."""
     return os.path.join(OUTDIR, path)
 
 
 # Output names of the impact velocities, as in impact/v{v}/ (`{:g}`: 1 -> "1", 2.5 -> "2.5").
 VELS = [f"{v:g}" for v in config["velocities_m_s"]]
+
+
+# ---- study variants (issue 8; soilimpact.stages.variants), used by variants.smk and
+# figures.smk: replicate packings, sensitivity overlays and the inverse sweep
+VARIANTS = study_variants(config, os.path.join(workflow.basedir, "config", "overlays"))
+# a variant with the same packing and impact inputs as another (or the study) uses its runs
+CANONICAL = canonical(VARIANTS, config)
+RUN_VARIANTS = sorted({c for c in CANONICAL.values() if c != STUDY})
+
+
+def variant_dir(name):
+    return "" if name == STUDY else f"variants/{name}/"
+
+
+def variant_column(name):
+    return out(variant_dir(packing_owner(VARIANTS, config, name)) + "packing/column.h5")
+
+
+def variant_metrics(name, v):
+    """metrics.json of velocity v (`{:g}` name) of a variant (or STUDY), after aliasing."""
+    return out(variant_dir(STUDY if name == STUDY else CANONICAL[name])
+               + f"impact/v{v}/metrics.json")
+
+
+REPLICATES = [STUDY] + [f"rep{r}" for r in range(1, config["replicates"])]
+# every replicate's metrics, replicate 0 (the study) first: the figures' and tables' DEM
+ENSEMBLE_METRICS = [variant_metrics(r, v) for r in REPLICATES for v in VELS]
+SENSITIVITY = [n for n, v in VARIANTS.items() if v["kind"] == "sensitivity"]
+INVERSE = [n for n, v in VARIANTS.items() if v["kind"] == "inverse"]
+
+
+def _variant_table_params(names):
+    return {n: {k: VARIANTS[n][k] for k in VARIANTS[n] if k != "config"}
+            | {"runs": CANONICAL[n]} for n in names}

@@ -6,7 +6,7 @@
 # SI_PARAMS, THEORY (theory.smk). Outputs marked report(...) make up
 # `snakemake --report results/report.html`, with captions in workflow/report/.
 
-from soilimpact.config import nominal_radii_mm
+from soilimpact.stages.config import nominal_radii_mm
 
 FIG_METRICS = expand(out("impact/v{v}/metrics.json"), v=VELS)
 # every replicate (variants.smk), replicate 0 first: Figs. 5-6 and the comparison table

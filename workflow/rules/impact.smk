@@ -1,4 +1,4 @@
-# Impact stage (paper §3.2, STUDY §3 step 4 and §4): one job per impact velocity.
+# Impact stage (paper §3.2, docs/study.md §3 step 4 and §4): one job per impact velocity.
 # Include from the top-level Snakefile with:  include: "workflow/rules/impact.smk"
 # Needs OUTDIR / out() / VELS from common.smk.
 
@@ -6,7 +6,7 @@
 # DEM or contact parameter, the impactor) reruns every velocity (Snakemake's params
 # trigger); the packing sections act through the input file; adding a velocity adds one
 # job, nothing else.
-from soilimpact.variants import impact_config
+from soilimpact.stages.variants import impact_config
 
 IMPACT_PARAMS = impact_config(config)
 

@@ -1,8 +1,8 @@
-# Protocol steps 1-3 (STUDY §3): layered packing, gravity settling, bonding and release.
+# Protocol steps 1-3 (docs/study.md §3): layered packing, gravity settling, bonding and release.
 
 PACKING_TARGETS = [out("packing/column.h5"), out("packing/qa.json")]
 
-from soilimpact.variants import packing_config
+from soilimpact.stages.variants import packing_config
 
 # Only what the sample depends on (variants.PACKING_KEYS): changing e.g. an impact key
 # does not redo the packing.

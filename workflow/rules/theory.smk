@@ -1,4 +1,4 @@
-# Theory half of the study (paper §2, STUDY §1): Table 1 and Fig. 2 from the closed forms.
+# Theory half of the study (paper §2, docs/study.md §1): Table 1 and Fig. 2 from the closed forms.
 
 THEORY = config["theory"]
 # Parameters of Eqs. 12 and 17 in the two readings of their units (README, unit audit).

@@ -1,38 +1,9 @@
-# Study variants (issue 8; soilimpact.variants): replicate packings, the sensitivity
-# overlays of STUDY §2 and the inverse sweep, each the study's own packing and impact rules
+# Study variants (issue 8; soilimpact.stages.variants): replicate packings, the sensitivity
+# overlays of docs/study.md §2 and the inverse sweep, each the study's own packing and impact rules
 # on a merged config, under variants/<name>/. Include after packing.smk and impact.smk.
 # Targets: the replicates feed the figures and the comparison table (rule all);
-# `snakemake sensitivity` and `snakemake inverse` run the others.
-
-import re
-
-from soilimpact.variants import STUDY, canonical, packing_config, packing_owner, study_variants
-
-VARIANTS = study_variants(config, os.path.join(workflow.basedir, "config", "overlays"))
-# a variant with the same packing and impact inputs as another (or the study) uses its runs
-CANONICAL = canonical(VARIANTS, config)
-RUN_VARIANTS = sorted({c for c in CANONICAL.values() if c != STUDY})
-
-
-def variant_dir(name):
-    return "" if name == STUDY else f"variants/{name}/"
-
-
-def variant_column(name):
-    return out(variant_dir(packing_owner(VARIANTS, config, name)) + "packing/column.h5")
-
-
-def variant_metrics(name, v):
-    """metrics.json of velocity v (`{:g}` name) of a variant (or STUDY), after aliasing."""
-    return out(variant_dir(STUDY if name == STUDY else CANONICAL[name])
-               + f"impact/v{v}/metrics.json")
-
-
-REPLICATES = [STUDY] + [f"rep{r}" for r in range(1, config["replicates"])]
-# every replicate's metrics, replicate 0 (the study) first: the figures' and tables' DEM
-ENSEMBLE_METRICS = [variant_metrics(r, v) for r in REPLICATES for v in VELS]
-SENSITIVITY = [n for n, v in VARIANTS.items() if v["kind"] == "sensitivity"]
-INVERSE = [n for n, v in VARIANTS.items() if v["kind"] == "inverse"]
+# `snakemake sensitivity` and `snakemake inverse` run the others. The variants and their
+# helpers (VARIANTS, CANONICAL, variant_metrics, ...) are defined in common.smk.
 
 wildcard_constraints:
     # only the names of this config's variants (never matches when there are none)
@@ -71,11 +42,6 @@ use rule impact as impact_variant with:
         record_blowup=lambda wc: VARIANTS[wc.variant]["kind"] != "replicate",
     log:
         out("logs/variants/{variant}/impact/v{v}.log"),
-
-
-def _variant_table_params(names):
-    return {n: {k: VARIANTS[n][k] for k in VARIANTS[n] if k != "config"}
-            | {"runs": CANONICAL[n]} for n in names}
 
 
 rule sensitivity_table:

@@ -1,13 +1,13 @@
 # JSON schema (Draft 2020-12) of config/config.yaml, written in YAML.
 #
 # Checked at start-up by the Snakefile (snakemake.utils.validate) and by
-# soilimpact.config.load_config. Every key is required and no unknown key is accepted, at
+# soilimpact.stages.config.load_config. Every key is required and no unknown key is accepted, at
 # every level: a misspelt key must fail loudly, not fall back to a silent default.
 # (Both validators would fill a `default` of an optional key; there are none today.)
 # Each description gives the unit and where the value comes from: "paper" is Jianqiu et
 # al. (2024) Front. Mater. 11:1401018, "docs/study.md" is the study definition in this repository.
 # Checks that JSON schema cannot express (ball size against the mould, unique velocities,
-# an existing source file, ...) are in soilimpact.config.check_consistency.
+# an existing source file, ...) are in soilimpact.stages.config.check_consistency.
 
 $schema: "https://json-schema.org/draft/2020-12/schema"
 title: soilimpact study configuration
@@ -262,7 +262,7 @@ properties:
       max_time_s:
         description: >-
           Safety cap on simulated time after first contact, s. "auto" (default) derives it from
-          the physics (soilimpact.impact.auto_max_time_s: 6 L0/v0 + 50 elastic transit times of
+          the physics (soilimpact.stages.impact.run.auto_max_time_s: 6 L0/v0 + 50 elastic transit times of
           the column) and a run that reaches it fails with a message saying what to raise; a
           number > 0 is an explicit cap: the run stops there and its outputs say so (truncated,
           a quick look).
@@ -294,7 +294,7 @@ properties:
         minimum: 2
 
   calibration:
-    description: Issue 8, virtual compression tests of the settled column and the Duncan-Chang fit eps/(sigma1-sigma3) = a + b eps (soilimpact.calibration; not in the paper).
+    description: Issue 8, virtual compression tests of the settled column and the Duncan-Chang fit eps/(sigma1-sigma3) = a + b eps (soilimpact.stages.calibration; not in the paper).
     type: object
     additionalProperties: false
     required: [sigma3_Pa, theory_sigma3_Pa, platen_speed_m_s, rate_check_speed_factor, rate_check_tolerance,

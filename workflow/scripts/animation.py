@@ -1,7 +1,7 @@
 # Rule animation: a GIF of one impact (slab of grains through the axis) from run.h5's frames.
-from soilimpact.animation import write_animation
-from soilimpact.results import load_metrics, value
-from soilimpact.rulelog import rule_log
+from soilimpact.analysis.results import load_metrics, value
+from soilimpact.outputs.animation import write_animation
+from soilimpact.stages.rulelog import rule_log
 
 with rule_log(snakemake.log[0]) as log:
     metrics = load_metrics([snakemake.input.metrics])[0]

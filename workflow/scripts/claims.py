@@ -1,10 +1,10 @@
 # Rule claims: the paper's claims (docs/study.md §6) against the DEM metrics -> tables/claims.*
 import pandas as pd
 
-from soilimpact import claims
-from soilimpact.results import load_metrics
-from soilimpact.rulelog import rule_log
-from soilimpact.tables import check_table1, write_claims
+from soilimpact.analysis import claims
+from soilimpact.analysis.results import load_metrics
+from soilimpact.outputs.tables import check_table1, write_claims
+from soilimpact.stages.rulelog import rule_log
 
 with rule_log(snakemake.log[0]) as log:
     check_table1(pd.read_csv(snakemake.input.theory), snakemake.params.paper)

@@ -1,10 +1,10 @@
 # Rule comparison: theory (both conventions) against DEM per velocity -> tables/comparison.*
 import pandas as pd
 
-from soilimpact.calibration import calibrated_params
-from soilimpact.results import load_metrics
-from soilimpact.rulelog import rule_log
-from soilimpact.tables import write_comparison
+from soilimpact.analysis.fits import calibrated_params
+from soilimpact.analysis.results import load_metrics
+from soilimpact.outputs.tables import write_comparison
+from soilimpact.stages.rulelog import rule_log
 
 with rule_log(snakemake.log[0]) as log:
     calibrated, why = calibrated_params(snakemake.input.calibration)

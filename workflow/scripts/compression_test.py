@@ -1,10 +1,10 @@
-# Rule compression_test: one virtual compression test of the column (soilimpact.calibration).
+# Rule compression_test: one virtual compression test of the column (soilimpact.stages.calibration).
 import os
 
 os.environ.setdefault("SOILIMPACT_THREADS", str(snakemake.threads))  # engine's numba threads
 
-from soilimpact.calibration import compression_job  # noqa: E402
-from soilimpact.rulelog import rule_log  # noqa: E402
+from soilimpact.stages.calibration import compression_job  # noqa: E402
+from soilimpact.stages.rulelog import rule_log  # noqa: E402
 
 with rule_log(snakemake.log[0]):
     compression_job(snakemake.input.column, snakemake.params.sigma3_Pa,

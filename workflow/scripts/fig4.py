@@ -1,8 +1,8 @@
 # Rule fig4: the deformed column at each velocity (slice through the axis), at the
 # impactor's zero-velocity instant and in the residual state, from run.h5.
-from soilimpact.figures import plot_fig4, read_state
-from soilimpact.results import load_metrics
-from soilimpact.rulelog import rule_log
+from soilimpact.analysis.results import load_metrics
+from soilimpact.outputs.figures.fig4_shapes import plot_fig4, read_state
+from soilimpact.stages.rulelog import rule_log
 
 with rule_log(snakemake.log[0]) as log:
     # metrics[k] and runs[k] are the same velocity (both expanded over VELS); sort by v0

@@ -2,11 +2,11 @@
 # caption file says why an undefined DEM value is not drawn.
 import pandas as pd
 
-from soilimpact.calibration import calibrated_params
-from soilimpact.figures import plot_fig6
-from soilimpact.results import load_metrics
-from soilimpact.rulelog import rule_log
-from soilimpact.tables import check_table1
+from soilimpact.analysis.fits import calibrated_params
+from soilimpact.analysis.results import load_metrics
+from soilimpact.outputs.figures.fig5_fig6 import plot_fig6
+from soilimpact.outputs.tables import check_table1
+from soilimpact.stages.rulelog import rule_log
 
 with rule_log(snakemake.log[0]):
     check_table1(pd.read_csv(snakemake.input.theory), snakemake.params.paper)

@@ -3,8 +3,8 @@ import os
 
 os.environ.setdefault("SOILIMPACT_THREADS", str(snakemake.threads))  # engine's numba threads
 
-from soilimpact.impact import impact_job  # noqa: E402
-from soilimpact.rulelog import rule_log  # noqa: E402
+from soilimpact.stages.impact import impact_job  # noqa: E402
+from soilimpact.stages.rulelog import rule_log  # noqa: E402
 
 with rule_log(snakemake.log[0]):
     impact_job(snakemake.input.column, snakemake.params.v0_m_s, snakemake.params.material,

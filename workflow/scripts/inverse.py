@@ -2,8 +2,9 @@
 import pandas as pd
 
 from soilimpact import code_version
-from soilimpact.rulelog import rule_log
-from soilimpact.sweeps import inverse_frame, metrics_by_variant, plot_inverse, write_inverse
+from soilimpact.outputs.figures.inverse import plot_inverse
+from soilimpact.outputs.sweeps import inverse_frame, metrics_by_variant, write_inverse
+from soilimpact.stages.rulelog import rule_log
 
 with rule_log(snakemake.log[0]) as log:
     per = metrics_by_variant(list(snakemake.params.variants), snakemake.input.variants,

@@ -1,6 +1,6 @@
 # Rule theory_table: paper Table 1 (Eqs. 12, 17) as CSV + Markdown.
-from soilimpact.rulelog import rule_log
-from soilimpact.tables import write_table1
+from soilimpact.outputs.tables import write_table1
+from soilimpact.stages.rulelog import rule_log
 
 with rule_log(snakemake.log[0]) as log:
     table = write_table1(snakemake.output.csv, snakemake.output.md, snakemake.params.paper,

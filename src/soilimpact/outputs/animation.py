@@ -7,7 +7,7 @@ stage, with the initial outline and the impactor; one GIF frame per stored frame
 seconds in all, written with matplotlib's animation writer for Pillow (matplotlib
 depends on Pillow; no ffmpeg needed).
 
-run.h5 /frames layout (written by soilimpact.impact; SI units):
+run.h5 /frames layout (written by soilimpact.stages.impact.files; SI units):
 
     /frames/time_s (F,), step (F,), impactor_bottom_z_m (F,), impactor_vz_m_s (F,)
     /frames/ball_id (n,), radius_m (n,), body (n,)    body < 0: column ball, >= 0: pebble
@@ -24,14 +24,15 @@ import os
 import tempfile
 from pathlib import Path
 
+import h5py
 import numpy as np
 from matplotlib.animation import PillowWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.patches import Rectangle
 
-from soilimpact.figures import column_frame, draw_balls, draw_outline
+from soilimpact.outputs.figures.fig4_shapes import column_frame, draw_balls, draw_outline
 
 #: the animation lasts about this long (s) at FPS_MIN .. FPS_MAX frames per second
 TARGET_SECONDS = 5.0
@@ -49,8 +50,6 @@ def read_frames(path) -> dict | None:
     (where an attribute is missing: the impactor's extent from its pebbles in the first
     frame, L0 from the column's top there, the floor at z = 0).
     """
-    import h5py
-
     with h5py.File(path, "r") as f:
         g = f.get("frames")
         if g is None:

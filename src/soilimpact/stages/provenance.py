@@ -17,7 +17,7 @@ from importlib import metadata
 import yaml
 
 from soilimpact import code_version
-from soilimpact.atomic import atomic_write
+from soilimpact.stages.atomic import atomic_write
 
 #: What the numbers depend on (engine, files, tables, figures, the workflow and its report).
 PACKAGES = ("numpy", "numba", "llvmlite", "h5py", "pandas", "matplotlib", "PyYAML",
@@ -50,7 +50,8 @@ def provenance_text(config: Mapping, pins: Mapping[str, str] | None = None) -> s
     versions = package_versions()
     lines = ["# Provenance of this study's outputs", "",
              f"soilimpact {code_version()}",
-             f"Python {platform.python_version()} ({sys.implementation.name}), {platform.platform()}",
+             f"Python {platform.python_version()} ({sys.implementation.name}), "
+             f"{platform.platform()}",
              "", "## Package versions (pip freeze style)", ""]
     mismatches = []
     for name, version in versions.items():

@@ -117,7 +117,8 @@ def table1(a: float, b: float, rho: float, velocities, convention: str = "paper"
     )
 
 
-def theory_curves(a: float, b: float, rho: float, v_max_m_s: float, convention: str, n_points: int = 301) -> pd.DataFrame:
+def theory_curves(a: float, b: float, rho: float, v_max_m_s: float, convention: str,
+                  n_points: int = 301) -> pd.DataFrame:
     """Eqs. 12 and 17 sampled on [0, v_max_m_s] for Fig. 2: columns v0_m_s, eps1, d0_over_d."""
     if not (math.isfinite(v_max_m_s) and v_max_m_s > 0):
         raise ValueError(f"v_max_m_s must be finite and > 0, got {v_max_m_s!r}")
@@ -145,7 +146,8 @@ def theory_curves(a: float, b: float, rho: float, v_max_m_s: float, convention: 
 FIT_MODELS = ("thrown_aside", "snowplow")
 
 
-def strengthless_decay_length_m(impactor_mass_kg: float, bulk_density_kg_m3: float, area_m2: float) -> float:
+def strengthless_decay_length_m(impactor_mass_kg: float, bulk_density_kg_m3: float,
+                                area_m2: float) -> float:
     """lambda = M / (rho_bulk A), in m: the impactor's travel through a column without
     strength over which it meets its own mass of soil.
 
@@ -153,8 +155,8 @@ def strengthless_decay_length_m(impactor_mass_kg: float, bulk_density_kg_m3: flo
     column (the paper's, and every config's: check_consistency refuses a narrower one)
     that is the column cross-section pi R^2, not the impactor's face.
     """
-    for name, value in (("impactor_mass_kg", impactor_mass_kg), ("bulk_density_kg_m3", bulk_density_kg_m3),
-                        ("area_m2", area_m2)):
+    for name, value in (("impactor_mass_kg", impactor_mass_kg),
+                        ("bulk_density_kg_m3", bulk_density_kg_m3), ("area_m2", area_m2)):
         if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
                 or not math.isfinite(value) or value <= 0:
             raise ValueError(f"{name} must be a finite number > 0, got {value!r}")

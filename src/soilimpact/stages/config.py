@@ -25,8 +25,9 @@ from typing import Any
 import jsonschema
 import yaml
 
-#: Where the schema lives in the source tree (src layout: src/soilimpact/ -> repo root).
-DEFAULT_SCHEMA_PATH = Path(__file__).resolve().parents[2] / "workflow" / "schemas" / "config.schema.yaml"
+#: Where the schema lives in the source tree (src layout: src/soilimpact/stages/ -> repo root).
+DEFAULT_SCHEMA_PATH = (Path(__file__).resolve().parents[3] / "workflow" / "schemas"
+                       / "config.schema.yaml")
 
 #: Output folders are named v{v:g}; this is the Snakefile's wildcard constraint for v.
 VELOCITY_NAME_PATTERN = re.compile(r"\d+(\.\d+)?")
@@ -81,13 +82,15 @@ def validate_schema(cfg: Any, schema_path: str | Path | None = None) -> Any:
     downstream can count with them. Returns `cfg`. All errors are reported at once.
     """
     schema = load_schema(schema_path)
-    validator_cls = jsonschema.validators.validator_for(schema, default=jsonschema.Draft202012Validator)
+    validator_cls = jsonschema.validators.validator_for(
+        schema, default=jsonschema.Draft202012Validator)
     validator_cls.check_schema(schema)
     validator = _with_defaults(validator_cls)(schema)
     errors = sorted(validator.iter_errors(cfg), key=lambda e: [str(p) for p in e.absolute_path])
     if errors:
         lines = [line for err in errors for line in _explain(err, schema)]
-        raise ConfigError(lines[0] if len(lines) == 1 else "invalid configuration:\n  " + "\n  ".join(lines))
+        raise ConfigError(lines[0] if len(lines) == 1
+                          else "invalid configuration:\n  " + "\n  ".join(lines))
     _integers_to_int(cfg, schema, schema)
     return cfg
 
@@ -209,9 +212,11 @@ def _explain(err: jsonschema.ValidationError, root: dict) -> list[str]:
     description = _schema_at(root, path).get("description")
     if description:
         line += f" -- {description}"
-    if err.validator == "type" and isinstance(err.instance, str) and _looks_like_number(err.instance):
+    if (err.validator == "type" and isinstance(err.instance, str)
+            and _looks_like_number(err.instance)):
         # PyYAML (YAML 1.1) reads 1.0e8 as text: its float syntax wants an exponent sign
-        line += f" (YAML reads {err.instance!r} as text: write e.g. 1.0e+8 with the exponent sign)"
+        line += (f" (YAML reads {err.instance!r} as text: write e.g. 1.0e+8 with the exponent "
+                 "sign)")
     return [line]
 
 
@@ -228,7 +233,8 @@ def _integers_to_int(instance, schema: dict, root: dict) -> None:
     if isinstance(instance, dict):
         for key, sub in schema.get("properties", {}).items():
             if key in instance:
-                if _subschema(root, sub).get("type") == "integer" and isinstance(instance[key], float):
+                if (_subschema(root, sub).get("type") == "integer"
+                        and isinstance(instance[key], float)):
                     instance[key] = int(instance[key])
                 else:
                     _integers_to_int(instance[key], sub, root)
@@ -250,7 +256,8 @@ def nominal_radii_mm(column: Mapping) -> tuple[float, float]:
     mean_cube_factor = 1.0 if q == 1.0 else (q**4 - 1.0) / (4.0 * (q - 1.0))
     mould_volume_mm3 = math.pi * column["radius_mm"] ** 2 * column["length_mm"]
     solid_volume_mm3 = (1.0 - column["relaxed_porosity_guess"]) * mould_volume_mm3
-    r_min_mm = (solid_volume_mm3 / (column["n_balls"] * 4.0 / 3.0 * math.pi * mean_cube_factor)) ** (1.0 / 3.0)
+    r_min_mm = (solid_volume_mm3
+                / (column["n_balls"] * 4.0 / 3.0 * math.pi * mean_cube_factor)) ** (1.0 / 3.0)
     return r_min_mm, q * r_min_mm
 
 
@@ -267,7 +274,8 @@ def check_consistency(cfg: Mapping) -> None:
     problems = (_velocity_problems(cfg) + _column_problems(cfg["column"]) + _impact_problems(cfg)
                 + _calibration_problems(cfg["calibration"]))
     if problems:
-        raise ConfigError(problems[0] if len(problems) == 1 else "inconsistent configuration:\n  " + "\n  ".join(problems))
+        raise ConfigError(problems[0] if len(problems) == 1
+                          else "inconsistent configuration:\n  " + "\n  ".join(problems))
 
 
 def _velocity_problems(cfg: Mapping) -> list[str]:
@@ -284,12 +292,13 @@ def _velocity_problems(cfg: Mapping) -> list[str]:
             )
     for name, group in names.items():
         if len(group) > 1:
-            problems.append(f"velocities_m_s: velocities must be unique, {group} all give the output folder v{name}")
+            problems.append(f"velocities_m_s: velocities must be unique, {group} all give the "
+                            f"output folder v{name}")
     v_max = max(cfg["velocities_m_s"])
     if cfg["theory"]["curve_v_max_m_s"] < v_max:
         problems.append(
-            f"theory.curve_v_max_m_s: {cfg['theory']['curve_v_max_m_s']:g} m/s is below the largest "
-            f"impact velocity {v_max:g} m/s, which Fig. 2 must show"
+            f"theory.curve_v_max_m_s: {cfg['theory']['curve_v_max_m_s']:g} m/s is below the "
+            f"largest impact velocity {v_max:g} m/s, which Fig. 2 must show"
         )
     return problems
 
@@ -299,30 +308,34 @@ def _column_problems(column: Mapping) -> list[str]:
     porosity = column["relaxed_porosity_guess"]
     if porosity < DENSEST_SPHERE_POROSITY:
         problems.append(
-            f"column.relaxed_porosity_guess: {column['n_balls']} balls cannot fit the mould volume at "
-            f"porosity {porosity:g} without overlapping: no packing of spheres is denser than porosity "
-            f"{DENSEST_SPHERE_POROSITY:.4f}"
+            f"column.relaxed_porosity_guess: {column['n_balls']} balls cannot fit the mould "
+            f"volume at porosity {porosity:g} without overlapping: no packing of spheres is "
+            f"denser than porosity {DENSEST_SPHERE_POROSITY:.4f}"
         )
     r_min_mm, r_max_mm = nominal_radii_mm(column)
-    sizing = f"r_min {r_min_mm:.3g} mm, r_max {r_max_mm:.3g} mm for {column['n_balls']} balls at porosity {porosity:g}"
+    sizing = (f"r_min {r_min_mm:.3g} mm, r_max {r_max_mm:.3g} mm for {column['n_balls']} balls "
+              f"at porosity {porosity:g}")
     if column["radius_mm"] <= r_max_mm:
         problems.append(
-            f"column.radius_mm: mould radius {column['radius_mm']:g} mm is narrower than the largest ball ({sizing})"
+            f"column.radius_mm: mould radius {column['radius_mm']:g} mm is narrower than the "
+            f"largest ball ({sizing})"
         )
     if column["n_balls"] < column["n_layers"]:
-        problems.append(f"column.n_layers: {column['n_layers']} layers for only {column['n_balls']} balls")
+        problems.append(f"column.n_layers: {column['n_layers']} layers for only "
+                        f"{column['n_balls']} balls")
     layer_mm = column["length_mm"] / column["n_layers"]
     if 2.0 * r_max_mm > layer_mm:
         problems.append(
-            f"column.n_balls: {column['n_balls']} balls of r_min {r_min_mm:.3g} mm cannot fit the mould volume "
-            f"at porosity {porosity:g} in {column['n_layers']} layers: the largest diameter "
-            f"{2 * r_max_mm:.3g} mm exceeds the layer thickness {layer_mm:.3g} mm"
+            f"column.n_balls: {column['n_balls']} balls of r_min {r_min_mm:.3g} mm cannot fit "
+            f"the mould volume at porosity {porosity:g} in {column['n_layers']} layers: the "
+            f"largest diameter {2 * r_max_mm:.3g} mm exceeds the layer thickness {layer_mm:.3g} mm"
         )
     if column["source"] == "file":
         source_file = column["source_file"]
         if not source_file or not Path(source_file).is_file():
             problems.append(
-                f"column.source_file: {source_file!r} is not an existing file, but column.source is 'file' "
+                f"column.source_file: {source_file!r} is not an existing file, but "
+                "column.source is 'file' "
                 "(relative paths are taken from the working directory)"
             )
     return problems
@@ -334,8 +347,8 @@ def _impact_problems(cfg: Mapping) -> list[str]:
     impact, column = cfg["impact"], cfg["column"]
     if impact["impactor_radius_mm"] < column["radius_mm"]:
         return [
-            f"impact.impactor_radius_mm: {impact['impactor_radius_mm']:g} mm is smaller than the column "
-            f"radius {column['radius_mm']:g} mm; the impactor must cover the column end"
+            f"impact.impactor_radius_mm: {impact['impactor_radius_mm']:g} mm is smaller than "
+            f"the column radius {column['radius_mm']:g} mm; the impactor must cover the column end"
         ]
     return []
 
@@ -343,13 +356,14 @@ def _impact_problems(cfg: Mapping) -> list[str]:
 def _calibration_problems(cal: Mapping) -> list[str]:
     problems = []
     if cal["theory_sigma3_Pa"] not in cal["sigma3_Pa"]:
-        problems.append(f"calibration.theory_sigma3_Pa: {cal['theory_sigma3_Pa']:g} Pa is not one of "
-                        f"calibration.sigma3_Pa {cal['sigma3_Pa']}")
+        problems.append(f"calibration.theory_sigma3_Pa: {cal['theory_sigma3_Pa']:g} Pa is not "
+                        f"one of calibration.sigma3_Pa {cal['sigma3_Pa']}")
     if cal["fit_strain_min"] >= cal["max_axial_strain"]:
         problems.append(f"calibration.fit_strain_min: {cal['fit_strain_min']:g} must be below "
                         f"calibration.max_axial_strain {cal['max_axial_strain']:g}")
     if cal["rate_check_speed_factor"] == 1:
-        problems.append("calibration.rate_check_speed_factor: 1 would repeat the same test; use e.g. 2")
+        problems.append("calibration.rate_check_speed_factor: 1 would repeat the same test; "
+                        "use e.g. 2")
     return problems
 
 
@@ -367,7 +381,8 @@ def si(cfg: Mapping) -> dict:
             if isinstance(key, str) and key.endswith("_mm"):
                 new_key = key[: -len("_mm")] + "_m"
                 if new_key in cfg:
-                    raise ConfigError(f"{key}: both {key} and {new_key} are present; cannot convert to SI")
+                    raise ConfigError(f"{key}: both {key} and {new_key} are present; cannot "
+                                      "convert to SI")
                 converted[new_key] = _mm_to_m(key, value)
             else:
                 converted[key] = si(value)

@@ -1,55 +1,14 @@
-"""Figures of the study. Presentation only: numbers come from theory.py (and, later, DEM).
-
-Figures are built as bare `matplotlib.figure.Figure` objects rendered by the Agg (png)
-and pdf canvases: no pyplot, so no global figure registry, no display and no backend
-switch at import time. Every file goes through atomic_write, so a killed job never
-leaves a truncated figure.
-"""
+"""Fig. 2 of the paper: Eq. 12 and Eq. 17 against v0, in both readings of the units."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from soilimpact import theory
-from soilimpact.atomic import atomic_write
-
-# PDF without a creation date, so the same inputs give the same bytes
-_PDF_METADATA = {"CreationDate": None}
-
-
-def settle_layout(fig, max_passes: int = 4) -> None:
-    """Run the figure's layout engine until the axes stop moving (constrained layout of
-    nested subfigures needs two or three passes; the first draw alone can leave titles
-    overlapping), so that the saved files show the layout the figure settles to."""
-    def positions():
-        return [tuple(np.round(ax.get_position().bounds, 6)) for ax in fig.get_axes()]
-
-    before = positions()
-    for _ in range(max_passes):
-        fig.draw_without_rendering()
-        now = positions()
-        if now == before:
-            break
-        before = now
-
-
-def save_figure(fig, png_path, pdf_path, dpi: int = 200) -> None:
-    """Write `fig` as png and pdf, each atomically, once its layout has settled (at the
-    png's resolution)."""
-    own = fig.dpi
-    fig.set_dpi(dpi)
-    try:
-        settle_layout(fig)
-    finally:
-        fig.set_dpi(own)
-    with atomic_write(png_path, "wb") as handle:
-        fig.savefig(handle, format="png", dpi=dpi)
-    with atomic_write(pdf_path, "wb") as handle:
-        fig.savefig(handle, format="pdf", metadata=_PDF_METADATA)
+from soilimpact.analysis import theory
+from soilimpact.outputs.figures.render import save_figure
 
 
 def plot_fig2(
@@ -83,7 +42,8 @@ def plot_fig2(
         ax_eps, ax_d = axes[row]
 
         ax_eps.plot(curves["v0_m_s"], curves["eps1"], color="C0", label="Eq. 12")
-        ax_eps.plot(points["v0_m_s"], points["eps1"], "o", color="C0", mfc="white", label=marker_label)
+        ax_eps.plot(points["v0_m_s"], points["eps1"], "o", color="C0", mfc="white",
+                    label=marker_label)
         if convention == "paper":
             # the asymptote is far off-scale in SI (reached only at hundreds of m/s)
             ax_eps.axhline(theory.eps1_asymptote(p["a"], p["b"], convention), color="0.5", ls="--",
@@ -92,13 +52,15 @@ def plot_fig2(
         ax_eps.set_title(f"Eq. 12, {label}\n{values}", fontsize=9)
 
         ax_d.plot(curves["v0_m_s"], curves["d0_over_d"], color="C1", label="Eq. 17")
-        ax_d.plot(points["v0_m_s"], points["d0_over_d"], "s", color="C1", mfc="white", label=marker_label)
+        ax_d.plot(points["v0_m_s"], points["d0_over_d"], "s", color="C1", mfc="white",
+                  label=marker_label)
         ax_d.set_ylabel("end diameter ratio d₀/d (–)")
         ax_d.set_title(f"Eq. 17, {label}\n{values}", fontsize=9)
 
         for ax, column in ((ax_eps, "eps1"), (ax_d, "d0_over_d")):
             for v0, y in zip(points["v0_m_s"], points[column]):
-                ax.annotate(f"{y:.3f}", (v0, y), textcoords="offset points", xytext=(4, 5), fontsize=7)
+                ax.annotate(f"{y:.3f}", (v0, y), textcoords="offset points", xytext=(4, 5),
+                            fontsize=7)
             ax.set_xlim(0, v_max_m_s)
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8, loc="best")

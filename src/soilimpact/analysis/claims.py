@@ -24,8 +24,9 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from soilimpact import theory
-from soilimpact.results import note, value
+from soilimpact.analysis import theory
+from soilimpact.analysis.measure import SLAB_DIAMETERS
+from soilimpact.analysis.results import note, value
 
 YES, NO, UNDEFINED = "yes", "no", "undefined"
 
@@ -204,7 +205,8 @@ def _claim_no_splash_below(metrics_list):
         "rule": f"n_splashed = 0 at every v0 < {lo:g} m/s",
         "measured": _per_v(pairs, "d") if pairs else "n/a",
         "holds": kleene_all(verdicts),
-        "note": _undefined_note(sel, ["n_splashed"]) if sel else f"no impact velocity below {lo:g} m/s",
+        "note": (_undefined_note(sel, ["n_splashed"]) if sel
+                 else f"no impact velocity below {lo:g} m/s"),
     }
 
 
@@ -250,7 +252,8 @@ def _claims_gaps(metrics_list, convention, params, length_mm):
     else:
         holds = YES
     limit_text = (f"{PAPER_AXIAL_GAP_MM:g} mm" if scale == 1.0 else
-                  f"{PAPER_AXIAL_GAP_MM:g} mm x {length_mm:g}/{PAPER_COLUMN_LENGTH_MM:g} = {limit:.3g} mm")
+                  f"{PAPER_AXIAL_GAP_MM:g} mm x {length_mm:g}/{PAPER_COLUMN_LENGTH_MM:g} = "
+                  f"{limit:.3g} mm")
     rows = [{
         "claim_id": f"axial_gap_max[{convention}]",
         "claim": "Axial deformation: the DEM-theory difference is at most 4.2 mm over the five "
@@ -321,8 +324,6 @@ def mean_ball_diameter_mm(metrics_list: Sequence[Mapping], default_mm: float) ->
     """D of the mushroom rule: slab_mm / SLAB_DIAMETERS from the metrics (the slab is two
     mean ball diameters thick, measure.py), else ``default_mm`` (e.g. the config's
     nominal mean diameter)."""
-    from soilimpact.measure import SLAB_DIAMETERS
-
     slabs = [value(m, "slab_mm") for m in metrics_list]
     slabs = [s for s in slabs if s is not None]
     return float(np.median(slabs)) / SLAB_DIAMETERS if slabs else float(default_mm)

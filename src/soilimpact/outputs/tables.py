@@ -1,7 +1,7 @@
 """Tables of the study, written as CSV (for machines) with a Markdown twin (for people).
 
 Table 1 (theory), the comparison of theory and DEM (``write_comparison``) and the claims
-table (``write_claims``; the verdicts come from soilimpact.claims). The last two also get
+table (``write_claims``; the verdicts come from soilimpact.analysis.claims). The last two also get
 an HTML twin, which is what the Snakemake report shows inline.
 """
 
@@ -13,14 +13,16 @@ from html import escape
 import numpy as np
 import pandas as pd
 
-from soilimpact import code_version, theory
-from soilimpact.atomic import atomic_write
-from soilimpact.results import by_velocity, ensemble, note, value
+from soilimpact import code_version
+from soilimpact.analysis import theory
+from soilimpact.analysis.results import by_velocity, ensemble, note, value
+from soilimpact.stages.atomic import atomic_write
 
 _V0_FORMAT = {"v0_m_s": "{:g}"}
 
 
-def markdown_table(frame: pd.DataFrame, float_format: str = "{:.3f}", formats: Mapping[str, str] | None = None) -> str:
+def markdown_table(frame: pd.DataFrame, float_format: str = "{:.3f}",
+                   formats: Mapping[str, str] | None = None) -> str:
     """A GitHub-flavoured Markdown table (pandas' to_markdown needs `tabulate`).
 
     Floats use `float_format` unless `formats` gives one for their column.
@@ -60,7 +62,8 @@ def write_table1(
     text = (
         "# Table 1: deformation of the soil column (theory, Eqs. 12 and 17)\n\n"
         f"Paper convention: a = {paper['a']:g}, b = {paper['b']:g}, rho = {paper['rho']:g} used as "
-        "bare numbers (paper §2.3). This is the paper's Table 1; eps1 is |eps1|, positive = compression.\n\n"
+        "bare numbers (paper §2.3). This is the paper's Table 1; eps1 is |eps1|, positive = "
+        "compression.\n\n"
         + markdown_table(table, formats=_V0_FORMAT)
         + "\nThe same equations in consistent SI (not the paper's table): "
         f"a = {si['a']:.3g} 1/Pa, b = {si['b']:.3g} 1/Pa, rho = {si['rho']:g} kg/m^3 "
@@ -200,7 +203,8 @@ def comparison_frame(metrics_list: Sequence[Mapping], paper: Mapping[str, float]
     return frame
 
 
-def undefined_notes(metrics_list: Sequence[Mapping], keys: Mapping[str, str] = _DEM_KEYS) -> list[str]:
+def undefined_notes(metrics_list: Sequence[Mapping],
+                    keys: Mapping[str, str] = _DEM_KEYS) -> list[str]:
     """One line per null DEM value: velocity, what, and the metrics' reason."""
     lines = [f"v0 = {m['v0_m_s']:g} m/s: {label} undefined: {note(m, key)}"
              for m in metrics_list for key, label in keys.items() if value(m, key) is None]
@@ -209,9 +213,11 @@ def undefined_notes(metrics_list: Sequence[Mapping], keys: Mapping[str, str] = _
 
 def check_table1(table1: pd.DataFrame, paper: Mapping[str, float]) -> None:
     """The theory/table1.csv given as input agrees with Eq. 12/17 at these parameters."""
-    eps = theory.axial_strain(table1["v0_m_s"].to_numpy(float), paper["a"], paper["b"], paper["rho"], "paper")
-    ratio = theory.end_diameter_ratio(table1["v0_m_s"].to_numpy(float), paper["a"], paper["b"], paper["rho"], "paper")
-    if not (np.allclose(eps, table1["eps1"], rtol=1e-8) and np.allclose(ratio, table1["d0_over_d"], rtol=1e-8)):
+    v0 = table1["v0_m_s"].to_numpy(float)
+    eps = theory.axial_strain(v0, paper["a"], paper["b"], paper["rho"], "paper")
+    ratio = theory.end_diameter_ratio(v0, paper["a"], paper["b"], paper["rho"], "paper")
+    if not (np.allclose(eps, table1["eps1"], rtol=1e-8)
+            and np.allclose(ratio, table1["d0_over_d"], rtol=1e-8)):
         raise ValueError("theory/table1.csv disagrees with Eqs. 12/17 at the configured paper "
                          "parameters: the table is stale, rerun rule theory_table")
 
@@ -233,8 +239,9 @@ _COMPARISON_SECTIONS = (
       "d_dem_mm", "d_theory_paper_mm", "d_theory_si_mm", "n_splashed", "splashed_mass_fraction"]),
 )
 
-_COMPARISON_FORMATS = {"v0_m_s": "{:g}", "n_replicates": "{:d}", "L0_mm": "{:.2f}", "d0_mm": "{:.2f}", "d_dem_mm": "{:.2f}",
-                       "d_theory_paper_mm": "{:.2f}", "d_theory_si_mm": "{:.2f}"}
+_COMPARISON_FORMATS = {"v0_m_s": "{:g}", "n_replicates": "{:d}", "L0_mm": "{:.2f}",
+                       "d0_mm": "{:.2f}", "d_dem_mm": "{:.2f}", "d_theory_paper_mm": "{:.2f}",
+                       "d_theory_si_mm": "{:.2f}"}
 
 
 def _display(frame: pd.DataFrame) -> pd.DataFrame:
@@ -259,8 +266,9 @@ def write_comparison(csv_path, md_path, html_path, metrics_list, paper, si, leng
     with atomic_write(csv_path) as handle:
         frame.to_csv(handle, index=False, float_format="%.10g", lineterminator="\n")
     notes = undefined_notes(metrics_list)
-    intro = (f"DEM against the Duncan-Chang theory in both readings of its units: paper convention "
-             f"(a = {paper['a']:g}, b = {paper['b']:g}, rho = {paper['rho']:g} as bare numbers) and "
+    intro = (f"DEM against the Duncan-Chang theory in both readings of its units: paper "
+             f"convention (a = {paper['a']:g}, b = {paper['b']:g}, rho = {paper['rho']:g} as bare "
+             "numbers) and "
              f"consistent SI (a = {si['a']:.3g} 1/Pa, b = {si['b']:.3g} 1/Pa, rho = {si['rho']:g} "
              "kg/m^3), and in SI with a, b measured on the DEM material by virtual compression "
              + (f"tests (a = {calibrated['a']:.3g} 1/Pa, b = {calibrated['b']:.3g} 1/Pa, rho = "
@@ -273,7 +281,8 @@ def write_comparison(csv_path, md_path, html_path, metrics_list, paper, si, leng
     html = [f"<h1>Theory against DEM, per impact velocity</h1><p>{escape(intro)}</p>"]
     for title, cols in _COMPARISON_SECTIONS:
         part = _display(frame[cols])
-        md += [f"## {title}\n", markdown_table(part, float_format="{:.4f}", formats=_COMPARISON_FORMATS)]
+        md += [f"## {title}\n",
+               markdown_table(part, float_format="{:.4f}", formats=_COMPARISON_FORMATS)]
         html += [f"<h2>{escape(title)}</h2>", _html_table(part, _COMPARISON_FORMATS, "{:.4f}")]
     md.append("## Undefined values\n")
     md.append("\n".join(f"* {line}" for line in notes) + "\n" if notes else "None.\n")
@@ -288,13 +297,14 @@ def write_comparison(csv_path, md_path, html_path, metrics_list, paper, si, leng
     with atomic_write(md_path) as handle:
         handle.write("\n".join(md) + f"\n{footer}\n")
     with atomic_write(html_path) as handle:
-        handle.write(_html_page("Theory against DEM", "\n".join(html) + f"<p><small>{escape(footer)}</small></p>"))
+        handle.write(_html_page("Theory against DEM", "\n".join(html)
+                                + f"<p><small>{escape(footer)}</small></p>"))
     return frame
 
 
 # ----------------------------------------------------------------------------- claims
 def write_claims(csv_path, md_path, html_path, claims: pd.DataFrame) -> pd.DataFrame:
-    """tables/claims.csv (+ .md, .html): one row per claim (soilimpact.claims.evaluate)."""
+    """tables/claims.csv (+ .md, .html): one row per claim (soilimpact.analysis.claims.evaluate)."""
     with atomic_write(csv_path) as handle:
         claims.to_csv(handle, index=False, lineterminator="\n")
     counts = claims["holds"].value_counts()
@@ -337,7 +347,8 @@ def _html_table(frame: pd.DataFrame, formats: Mapping[str, str], float_format: s
         cells = []
         for column, v in zip(frame.columns, row):
             if isinstance(v, float):
-                cells.append(f"<td class='num'>{escape(formats.get(column, float_format).format(v))}</td>")
+                text = formats.get(column, float_format).format(v)
+                cells.append(f"<td class='num'>{escape(text)}</td>")
             elif verdicts and column == "holds":
                 cells.append(f"<td class='{escape(str(v))}'><b>{escape(str(v))}</b></td>")
             else:

@@ -5,7 +5,7 @@ Two readers, each the only place that knows its file's layout:
 * ``load_metrics(paths)``: the ``impact/v{v}/metrics.json`` files, sorted by v0.
 * ``read_snapshot(run_h5)``: the column balls of one snapshot of ``impact/v{v}/run.h5``.
 
-run.h5 layout (written by ``soilimpact.impact.write_run``, root attribute
+run.h5 layout (written by ``soilimpact.stages.impact.files.write_run``, root attribute
 ``format = "soilimpact-impact-run"``, ``format_version = 1``; SI units):
 
     /snapshots/<label>/            label: initial, first_contact, zero_velocity, final
@@ -26,6 +26,7 @@ import json
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 #: Snapshots Fig. 4 prefers, in order: the paper's end of impact, then the residual state.
@@ -69,8 +70,6 @@ def read_snapshot(path, labels: Sequence[str] = SNAPSHOT_PREFERENCE) -> dict | N
     column balls only, and impactor_bottom_z_m (the impactor's lowest point at that
     instant; None if not recorded). None if the file holds none of the labels.
     """
-    import h5py  # only the readers of run.h5 need it
-
     with h5py.File(path, "r") as f:
         snaps = f.get("snapshots")
         label = next((lab for lab in labels if snaps is not None and lab in snaps), None)

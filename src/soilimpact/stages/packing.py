@@ -26,12 +26,17 @@ import dataclasses
 import json
 import logging
 import math
+import os
 import time
 
 import numpy as np
 
-from .dem import ContactParams, Model, Simulation
-from .dem.io import save_state
+from soilimpact import code_version
+from soilimpact.dem import ContactParams, Model, Simulation
+from soilimpact.dem.io import save_state
+from soilimpact.stages.atomic import atomic_write
+from soilimpact.stages.checkpoint import Checkpointer
+from soilimpact.stages.config import si
 
 log = logging.getLogger("soilimpact.packing")
 
@@ -39,6 +44,9 @@ CLOUD_POROSITY = 0.70   # porosity of the loose cloud a layer starts from (RSA j
 PLATEN_LIFT_M_S = 0.01   # the platen lifts off slowly so the layer is not thrown up
 GEN_EMOD_FACTOR = 0.1    # generation stage contact: E*/10 and ks = kn (see module doc)
 GEN_KS_OVER_KN = 1.0
+# ... and no contact-duration bound on its step (1 step per t_c leaves the stability bound):
+# it shapes the path to the packing, not the material, and t_c / 20 would make it 1.5-3x smaller
+GEN_STEPS_PER_CONTACT = 1.0
 PLATEN_APPROACH = 10.0   # the platen sweeps the cloud down this many times faster ...
 APPROACH_POROSITY = 0.5  # ... to the height of a loose pile of the layer
 PLATEN_HOLD_CHECKS = 10  # the pressure limit must hold this many checks (100 cycles apart)
@@ -50,6 +58,9 @@ LAYER_MAX_STEPS = 100000
 # which the walls undo softly as the column pre-settles (generation contact, local damping)
 IMPORT_TOLERANCE_OF_RADIUS = 0.05
 IMPORT_ROUNDING_OF_RADIUS = 1e-9   # below this, the text's rounding: not even a warning
+CHECKPOINT_FORMAT = "packing-checkpoint"   # the stage name in the packing's checkpoints
+#: the config sections the packing's trajectory depends on (its checkpoint's key)
+CHECKPOINT_KEYS = ("seed", "replicate", "column", "material", "dem", "settling")
 
 
 def radius_range(n_balls, radius_m, length_m, porosity, ratio):
@@ -255,12 +266,13 @@ def make_column(cfg_si, checkpoint_path=None):
                                      ks_over_kn=GEN_KS_OVER_KN)
     progress = dem["progress_interval_s"]
     rng = np.random.default_rng(int(cfg_si["seed"]) + int(cfg_si.get("replicate", 0)))
-    ck = Checkpointer(checkpoint_path, dem["checkpoint_interval_steps"], cfg_si) \
+    ck = Checkpointer(checkpoint_path, dem["checkpoint_interval_steps"],
+                      {k: cfg_si.get(k) for k in CHECKPOINT_KEYS}, CHECKPOINT_FORMAT) \
         if checkpoint_path else None
     settle_every = 1000                # settling checks aratio every this many cycles
     common = dict(gravity_m_s2=(0, 0, -st["gravity_m_s2"]), local_damping=st["local_damping"],
                   timestep_safety=dem["timestep_safety"], skin_m=dem["verlet_skin_m"],
-                  steps_per_contact=dem.get("steps_per_contact", 20),
+                  steps_per_contact=GEN_STEPS_PER_CONTACT,
                   max_overlap_fraction=3.0)            # generation clouds overlap by design
     mould = 1                          # wall 0 is the floor, wall 1 the mould
 
@@ -277,7 +289,7 @@ def make_column(cfg_si, checkpoint_path=None):
 
     resumed = ck.load() if ck else None
     if resumed is not None:
-        sim, prog = resumed
+        sim, prog, _ = resumed
         model = sim.model
         rng.bit_generator.state = prog["rng_state"]
         log.info("resumed from checkpoint %s at step %d (stage %s)", checkpoint_path,
@@ -359,6 +371,7 @@ def make_column(cfg_si, checkpoint_path=None):
         prog.update(pre_ratio=pre_ratio, pre_steps=pre_steps, stage="settle",
                     stage_start=model.step)
         sim.params = params
+        sim.steps_per_contact = float(dem.get("steps_per_contact", 20))
         sim.update_timestep()
         sim.max_overlap_fraction = dem["max_overlap_fraction"]
         save()
@@ -379,7 +392,8 @@ def make_column(cfg_si, checkpoint_path=None):
         "n_balls": int(model.n_balls),
         "radius_min_mm": float(model.radius_m.min() * 1e3),
         "radius_max_mm": float(model.radius_m.max() * 1e3),
-        "grain_density_kg_m3": float(model.mass_kg[0] / (4.0 / 3.0 * np.pi * model.radius_m[0] ** 3)),
+        "grain_density_kg_m3": float(model.mass_kg[0]
+                                     / (4.0 / 3.0 * np.pi * model.radius_m[0] ** 3)),
         "height_mm": height * 1e3,
         "mass_kg": float(model.mass_kg.sum()),
         "porosity": float(porosity_profile(model, R, np.array([0.0, height]))[0]),
@@ -435,8 +449,8 @@ def make_column(cfg_si, checkpoint_path=None):
     qa["n_fixed"] = int(on_floor.sum())
     qa["n_bonds_after_rest"] = int(model.pair_bonded.sum())
     qa["steps"] = int(model.step)
-    # this run's time plus, when it resumed, the killed run's up to its checkpoint (not
-    # prog["wall_s_before"]: this run's own checkpoints rewrite it)
+    # this run's time plus, when it resumed, the killed run's up to its checkpoint (not the
+    # checkpoints' own job_wall_s: this run's checkpoints rewrite it)
     qa["wall_s"] = time.perf_counter() - t_wall + (ck.wall_before if ck else 0.0)
     qa["column_top_m"] = column_top(model)
     log.info("column ready: %s", json.dumps(qa))
@@ -454,7 +468,8 @@ def read_packing_table(path, mould_r_m):
     try:
         table = np.loadtxt(path, comments="#", ndmin=2)
     except (OSError, ValueError) as exc:
-        raise ValueError(f"column.source_file {path}: not a readable table x y z r: {exc}")
+        raise ValueError(f"column.source_file {path}: not a readable table x y z r: {exc}") \
+            from exc
     if table.shape[1] != 4 or table.shape[0] == 0:
         raise ValueError(f"column.source_file {path}: expected rows of 4 numbers x y z r "
                          f"(metres), found shape {table.shape}")
@@ -481,7 +496,7 @@ def read_packing_table(path, mould_r_m):
                             f"{where}, {largest}")
     if refused:
         raise ValueError(f"column.source_file {path}: " + "; ".join(refused)
-                         + f" (the limit is soilimpact.packing.IMPORT_TOLERANCE_OF_RADIUS = "
+                         + f" (the limit is soilimpact.stages.packing.IMPORT_TOLERANCE_OF_RADIUS = "
                          f"{IMPORT_TOLERANCE_OF_RADIUS:g}; move or shrink those balls, or "
                          "scale the packing to the mould)")
     if accepted:
@@ -510,56 +525,6 @@ def _ball_name(table, row, lines):
     return f"ball on {where} (x y z r = {' '.join(f'{v:.6g}' for v in table[row])} m)"
 
 
-class Checkpointer:
-    """Checkpoints of the packing: the full state plus where the protocol stood."""
-
-    def __init__(self, path, every_steps, cfg_si):
-        from . import __version__
-        self.path = path
-        self.every_steps = int(every_steps)
-        keys = ("seed", "replicate", "column", "material", "dem", "settling")
-        import hashlib
-        text = json.dumps({k: cfg_si.get(k) for k in keys} | {"version": __version__},
-                          sort_keys=True, default=str)
-        self.key = hashlib.sha256(text.encode()).hexdigest()
-        self.t0 = time.perf_counter()
-        self.wall_before = 0.0
-
-    def every(self, check_every):
-        """Checkpoint interval rounded up to whole check intervals (keeps resumed runs in
-        step with uninterrupted ones)."""
-        return max(1, -(-self.every_steps // check_every)) * check_every
-
-    def save(self, sim, prog):
-        prog["wall_s_before"] = self.wall_before + time.perf_counter() - self.t0
-        save_state(self.path, sim, meta={"stage": "packing-checkpoint", "config_key": self.key,
-                                         "progress": json.dumps(prog)})
-
-    def load(self):
-        """(sim, progress) from a checkpoint of this configuration, or None."""
-        import os
-        from .dem.io import StateFileError, load_state
-        if not os.path.exists(self.path):
-            return None
-        try:
-            sim, meta, _ = load_state(self.path)
-        except StateFileError as exc:
-            log.warning("ignoring unusable checkpoint: %s", exc)
-            return None
-        if meta.get("config_key") != self.key:
-            log.warning("ignoring checkpoint %s of another configuration", self.path)
-            return None
-        prog = json.loads(meta["progress"]) if isinstance(meta["progress"], str) \
-            else meta["progress"]
-        self.wall_before = prog.get("wall_s_before", 0.0)
-        return sim, prog
-
-    def remove(self):
-        import os
-        if os.path.exists(self.path):
-            os.remove(self.path)
-
-
 def _contact_overlaps(model):
     d = np.linalg.norm(model.pos_m[model.pair_j] - model.pos_m[model.pair_i], axis=1)
     ov = model.radius_m[model.pair_i] + model.radius_m[model.pair_j] - d
@@ -576,16 +541,11 @@ def save_column(path, sim, qa, cfg, code_version):
 def run_packing(cfg, column_h5, qa_json, checkpoint_path=None):
     """Rule entry point: make the column from a validated config, write both outputs
     (each atomically), then drop the checkpoint."""
-    from . import code_version
-    from .atomic import atomic_write
-    from .config import si
-
     sim, qa = make_column(si(cfg), checkpoint_path=checkpoint_path)
     save_column(column_h5, sim, qa, cfg, code_version())
     with atomic_write(qa_json) as fh:
         json.dump(qa, fh, indent=2)
     if checkpoint_path:
-        import os
         if os.path.exists(checkpoint_path):
             os.remove(checkpoint_path)
     return qa

@@ -1,9 +1,9 @@
-"""Tables and figures of the variant runs (issue 8; soilimpact.variants).
+"""Tables of the variant runs (issue 8; soilimpact.stages.variants).
 
 * ``sensitivity_frame``: how far each sensitivity overlay moves eps1 and d0/d from the
   study, per velocity.
 * ``inverse_frame``: the misfit of each (bond strength, friction) point of the inverse
-  sweep against the paper's Table 1, and ``plot_inverse`` its figure.
+  sweep against the paper's Table 1 (its figure: soilimpact.outputs.figures.inverse).
 
 Measures. The paper's measures are eps1 and d0/d at the impactor's zero-velocity instant.
 A run that stopped at ``impact.max_time_s`` with the impactor still moving has none; it
@@ -14,17 +14,14 @@ a misfit is only called a misfit when every velocity has the paper's measure.
 from __future__ import annotations
 
 import math
-import textwrap
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
-from .atomic import atomic_write
-from .figures import new_figure
-from .plots import save_figure
-from .results import by_velocity, load_metrics, note, value
-from .tables import markdown_table
+from soilimpact.analysis.results import by_velocity, load_metrics, note, value
+from soilimpact.outputs.tables import markdown_table
+from soilimpact.stages.atomic import atomic_write
 
 #: a sweep point "comes close" to Table 1 when its RMS misfit is below this (eps1 and d0/d
 #: are both of order 0.3-0.7 in Table 1, so 0.05 is ~10 %)
@@ -91,7 +88,8 @@ def write_sensitivity(csv_path, md_path, frame: pd.DataFrame, code_version: str)
             if np.isfinite(ch).any():
                 summary.append({"overlay": overlay, "measure": key,
                                 "largest |change|": float(np.nanmax(np.abs(ch))),
-                                "at v0 (m/s)": float(g["v0_m_s"].to_numpy()[np.nanargmax(np.abs(ch))])})
+                                "at v0 (m/s)": float(
+                                    g["v0_m_s"].to_numpy()[np.nanargmax(np.abs(ch))])})
     text = ["# Sensitivity of the DEM result to the ambiguous readings of docs/study.md §2\n",
             "Each overlay (config/overlays/<name>.yaml) changes one reading of the paper's "
             "parameters and reruns packing and impacts; changes are overlay - study. "
@@ -150,7 +148,8 @@ def inverse_verdict(frame: pd.DataFrame) -> str:
     """One plain sentence on the sweep's best point."""
     ok = frame[np.isfinite(frame["misfit"])]
     if ok.empty:
-        best = frame.loc[frame["misfit_at_end"].idxmin()] if frame["misfit_at_end"].notna().any() else None
+        best = (frame.loc[frame["misfit_at_end"].idxmin()]
+                if frame["misfit_at_end"].notna().any() else None)
         tail = ("" if best is None else
                 f" At the end of the runs, the closest point is cb_tenf = {best.cb_tenf_N:g} N, "
                 f"fric = {best.fric:g} (RMS misfit {best.misfit_at_end:.3f}), which is not the "
@@ -163,8 +162,8 @@ def inverse_verdict(frame: pd.DataFrame) -> str:
     return (f"The closest point is cb_tenf = {best.cb_tenf_N:g} N, fric = {best.fric:g}, with an "
             f"RMS misfit of {best.misfit:.3f} against Table 1 (eps1 {best.rms_eps1:.3f}, d0/d "
             f"{best.rms_d0_over_d:.3f}); "
-            + ("it comes close (below %.2f)." % CLOSE_MISFIT if close else
-               "no point in the range comes close (all above %.2f)." % CLOSE_MISFIT))
+            + (f"it comes close (below {CLOSE_MISFIT:.2f})." if close else
+               f"no point in the range comes close (all above {CLOSE_MISFIT:.2f})."))
 
 
 def write_inverse(csv_path, md_path, frame: pd.DataFrame, code_version: str) -> str:
@@ -185,48 +184,3 @@ def write_inverse(csv_path, md_path, frame: pd.DataFrame, code_version: str) -> 
     with atomic_write(md_path) as fh:
         fh.write("\n".join(text))
     return verdict
-
-
-def plot_inverse(frame: pd.DataFrame, variant_metrics: Mapping[str, Sequence[dict]],
-                 table1: pd.DataFrame, png_path, pdf_path):
-    """Left: misfit against cb_tenf, one line per friction (zero velocity: filled; end of
-    run: open). Right: eps1(v0) of every point against Table 1. Legends below the panels,
-    the verdict (inverse_verdict) in the title. Returns the Figure."""
-    fig = new_figure((11, 6.4))
-    ax_m, ax_e = fig.subplots(1, 2)
-    for k, (fric, g) in enumerate(frame.groupby("fric")):
-        g = g.sort_values("cb_tenf_N")
-        c = f"C{k}"
-        ax_m.plot(g["cb_tenf_N"], g["misfit"], "o-", color=c, label=f"fric {fric:g}, zero velocity")
-        ax_m.plot(g["cb_tenf_N"], g["misfit_at_end"], "o:", color=c, mfc="white",
-                  label=f"fric {fric:g}, end of run")
-    ax_m.axhline(CLOSE_MISFIT, color="0.5", ls="--", lw=0.8, label=f"'close': {CLOSE_MISFIT:g}")
-    ax_m.set_xscale("log")
-    ax_m.set_xlabel("bond tensile strength cb_tenf (N)")
-    ax_m.set_ylabel("RMS misfit against Table 1 (–)")
-    ax_m.set_title("(a) misfit of each sweep point", fontsize=10, loc="left")
-    ax_m.grid(alpha=0.3)
-    ax_m.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2,
-                frameon=False)
-    ax_e.plot(table1["v0_m_s"], table1["eps1"], "k-", lw=2, label="Table 1 (paper)")
-    n_lines = 1
-    for k, row in enumerate(frame.itertuples()):
-        ms = _by_v(variant_metrics[row.point])
-        v = sorted(ms)
-        for key, ls, mfc in (("eps1", "-", None), ("eps1_at_end", ":", "white")):
-            y = [_nan(value(ms[x], key)) for x in v]
-            if np.isfinite(y).any():
-                n_lines += 1
-                ax_e.plot(v, y, ls, marker="o", ms=4, color=f"C{k % 10}", mfc=mfc, lw=0.8,
-                          label=f"T {row.cb_tenf_N:g} N, f {row.fric:g}"
-                          + (" (end)" if key.endswith("end") else ""))
-    ax_e.set_xlabel("impact velocity v₀ (m/s)")
-    ax_e.set_ylabel("axial plastic strain |ε₁| (–)")
-    ax_e.set_title("(b) |ε₁| of each sweep point against Table 1", fontsize=10, loc="left")
-    ax_e.grid(alpha=0.3)
-    ax_e.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.14),
-                ncol=min(4, max(1, n_lines)), frameon=False)
-    fig.suptitle("Inverse sweep: DEM materials against the paper's Table 1\n"
-                 + "\n".join(textwrap.wrap(inverse_verdict(frame), 150)), fontsize=8)
-    save_figure(fig, png_path, pdf_path)
-    return fig

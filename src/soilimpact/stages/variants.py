@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-from .config import ConfigError, check_consistency, validate_schema
+from soilimpact.stages.config import ConfigError, check_consistency, validate_schema
 
 #: config sections the packing depends on (a change there means a new packing)
 PACKING_KEYS = ("seed", "column", "material", "dem", "settling")

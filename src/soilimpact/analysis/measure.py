@@ -54,7 +54,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .dem import energy as _energy
+from soilimpact.dem import energy as _energy
 
 MAIN_FRACTION_MIN = 0.5      # below this the column "broke up / most balls detached"
 SLAB_DIAMETERS = 2.0         # top slab thickness in mean ball diameters (docs/study.md §4)

@@ -101,7 +101,8 @@ def _texts(fig, names):
                 for lab in _drawn_ticklabels(axis):
                     items.append((lab, _label(lab, f"{xy} tick label", name), ax))
                 if _text_ok(axis.offsetText):
-                    items.append((axis.offsetText, _label(axis.offsetText, f"{xy} offset", name), ax))
+                    items.append((axis.offsetText,
+                                  _label(axis.offsetText, f"{xy} offset", name), ax))
         for t in ax.texts:
             if _text_ok(t):
                 items.append((t, _label(t, "annotation", name), ax))
@@ -205,7 +206,7 @@ def _problems_now(fig) -> list[str]:
     # a text over a panel it does not belong to (colour bars and secondary axes are their
     # own panels; a panel's own child axes share its area)
     areas = [(ax, ax.get_window_extent(renderer)) for ax in axes if ax.axison]
-    for artist, desc, owner, box in items:
+    for _artist, desc, owner, box in items:
         for ax, area in areas:
             if ax is owner or (owner is not None and ax in getattr(owner, "child_axes", [])):
                 continue
@@ -215,7 +216,7 @@ def _problems_now(fig) -> list[str]:
                 problems.append(f"{desc} lies over the plotting area of {names[id(ax)]}")
     # legends over data
     legends = [(a, d, b) for a, d, _, b in items if hasattr(a, "legend_handles")]
-    for leg, desc, box in legends:
+    for _leg, desc, box in legends:
         for ax in axes:
             xy = _data_points(ax)
             if xy.size == 0:
