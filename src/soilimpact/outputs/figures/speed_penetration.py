@@ -40,6 +40,12 @@ def _speed_series(m):
     return (x - x[0] if x.size else x), np.array([p[1] for p in pts])
 
 
+#: the fit covers the sweep, travel up to this fraction of L0: beyond it the grains pushed
+#: ahead jam against the floor and stop the impactor within a few mm, which neither closed
+#: form describes (measured at paper scale: v/v0 drops from ~0.4 to 0 past x ~ 0.92 L0)
+SWEEP_FRACTION = 0.85
+
+
 def strengthless_fit_frame(metrics_list, impactor_mass_kg, bulk_density_kg_m3,
                            column_radius_m) -> pd.DataFrame:
     """One row per run: the decay length lambda = M/(rho A) of a column without strength
@@ -51,8 +57,12 @@ def strengthless_fit_frame(metrics_list, impactor_mass_kg, bulk_density_kg_m3,
     for m in metrics_list:
         v0 = float(m["v0_m_s"])
         x, v = _speed_series(m)
+        L0_mm = value(m, "column_length_mm")
+        if L0_mm is not None:
+            keep = x <= SWEEP_FRACTION * L0_mm * 1e-3
+            x, v = x[keep], v[keep]
         row = {"v0_m_s": v0, "n_points": int(x.size),
-               "L0_mm": value(m, "column_length_mm"),
+               "L0_mm": L0_mm,
                "max_penetration_mm": float(x.max() * 1e3) if x.size else float("nan"),
                "lambda_predicted_mm": lam * 1e3}
         why = "" if x.size >= 3 else (m.get("speed_vs_penetration_note")
@@ -98,8 +108,9 @@ def write_strengthless_fit(csv_path, md_path, frame: pd.DataFrame, impactor_mass
             f"{area * 1e6:.4g} mm^2) = {frame['lambda_predicted_mm'].iloc[0]:.1f} mm "
             "(A = pi R^2, the column's cross-section). Fitted: lambda of each closed form by "
             "least squares on the impactor's speed against its travel x since first contact "
-            "over the loading (metrics speed_vs_penetration; theory.fit_decay_length), with "
-            "the RMS speed residual. A column "
+            f"over the sweep, x <= {SWEEP_FRACTION:g} L0 (further down the grains pushed "
+            "ahead jam against the floor and stop the impactor within a few mm; metrics "
+            "speed_vs_penetration; theory.fit_decay_length), with the RMS speed residual. A column "
             "with strength stops the impactor within a finite penetration, where both "
             "forms only slow it down: fitted lambda well below the prediction.\n",
             markdown_rows(header, rows),
