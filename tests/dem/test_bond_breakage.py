@@ -1,6 +1,6 @@
 """PFC linear contact bond (linearcbond): tensile and shear failure of one bonded pair.
 
-Closed forms (Itasca, linearcbond; STUDY section 2):
+Closed forms (Itasca, linearcbond; docs/study.md §2):
 - while bonded the linear law holds in tension too, Fn = kn * overlap (< 0 when stretched),
   kn = pi min(r)^2 E* / (r1 + r2), and the shear force grows as Fs = -ks * du_s;
 - tensile failure when -Fn > cb_tenf: both forces drop to zero, and the (now unbonded)
