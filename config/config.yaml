@@ -53,7 +53,7 @@ material:                       # contact model, paper Table 3 in PFC3D semantic
 
 dem:                            # numerical controls (not in the paper)
   timestep_safety: 0.8          # dt = safety * min_i sqrt(m_i / k_i) (PFC-like automatic step)
-  steps_per_contact: 20         # and dt <= t_c / this, t_c the shortest damped normal contact duration (not yet applied: the engine change is in progress)
+  steps_per_contact: 20         # and dt <= t_c / this, t_c the shortest damped normal contact duration
   verlet_skin_mm: 0.2           # neighbour list skin; rebuilt when a ball moved > skin/2
   checkpoint_interval_steps: 200000 # HDF5 checkpoint of long runs
   progress_interval_s: 10.0     # progress line (step, time, rate, ETA) in the rule log

@@ -24,8 +24,9 @@ MATERIAL = {  # paper Table 3 in PFC semantics, as in config/config.yaml
     "wall_fric": 0.0, "dp_nratio": 0.2, "dp_sratio": 0.01, "dp_mode": 0, "cb_tenf_N": 0.01,
     "cb_shearf_N": 0.0, "cb_shearf_zero_means": "no_strength", "bond_gap_mm": 0.0,
 }
-DEM = {"timestep_safety": 0.8, "verlet_skin_mm": 0.2, "checkpoint_interval_steps": 200000,
-       "progress_interval_s": 10.0, "max_overlap_fraction": 0.5}
+DEM = {"timestep_safety": 0.8, "steps_per_contact": 20.0, "verlet_skin_mm": 0.2,
+       "checkpoint_interval_steps": 200000, "progress_interval_s": 10.0,
+       "max_overlap_fraction": 0.5}
 
 
 def _finish(model, sim, path, cfg, bulk_density):

@@ -15,7 +15,8 @@ CAL = {"sigma3_Pa": [0.0], "theory_sigma3_Pa": 0.0, "platen_speed_m_s": 0.01,
        "fit_strain_min": 0.0, "local_damping": 0.7, "servo_gain": 0.5,
        "servo_interval_steps": 10, "record_interval_steps": 20,
        "max_consolidation_steps": 100000}
-DEM_SI = {"timestep_safety": 0.8, "verlet_skin_m": 2e-4, "max_overlap_fraction": 0.5,
+DEM_SI = {"timestep_safety": 0.8, "steps_per_contact": 20.0,
+          "verlet_skin_m": 2e-4, "max_overlap_fraction": 0.5,
           "checkpoint_interval_steps": 10 ** 6, "progress_interval_s": 10.0}
 
 

@@ -36,7 +36,8 @@ def small_system(rng, rho, params):
     m.add_plane(np.zeros(3), [0.0, 0.0, 1.0], fric=0.3, velocity_m_s=(0.0, 0.0, 0.05))
     sim = Simulation(m, params(fric=0.3, ks_over_kn=0.5, dp_nratio=0.2, dp_sratio=0.05,
                                cb_tenf_N=2.0, cb_shearf_N=0.2),
-                     gravity_m_s2=(0.0, 0.0, -500.0), timestep_safety=0.5, skin_m=5e-5)
+                     gravity_m_s2=(0.0, 0.0, -500.0), timestep_safety=0.5, skin_m=5e-5,
+                     steps_per_contact=30.0)
     sim.install_bonds(gap_m=2e-5)
     sim.place_pebbles()
     return sim
@@ -64,6 +65,7 @@ def test_restart_from_hdf5_is_bit_identical(tmp_path, rho, params, rng):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     assert np.array_equal(sim.energy, sim2.energy)
     assert sim.params == sim2.params
+    assert sim2.steps_per_contact == sim.steps_per_contact == 30.0
     assert np.array_equal(sim.gravity, sim2.gravity)
 
 

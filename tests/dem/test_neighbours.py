@@ -183,7 +183,9 @@ def test_rebuilds_do_not_change_the_dynamics(params, rho, rng, jostled_box):
     assert np.array_equal(ma.pair_bonded[ia], mb.pair_bonded[ib])
     rest = np.setdiff1d(np.arange(kb.size), ib)    # pairs only the big list holds: idle
     assert not mb.pair_bonded[rest].any() and not mb.pair_shear_N[rest].any()
-    assert np.array_equal(sa.energy, sb.energy)
+    # a rebuild ends a kernel call, which closes its contacts' dashpot work and the next one
+    # opens them again (forces.py): the same terms, summed in another order
+    np.testing.assert_allclose(sa.energy, sb.energy, rtol=1e-12, atol=0.0)
 
 
 def test_build_pairs_cost_is_linear_in_n():

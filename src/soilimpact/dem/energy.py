@@ -7,11 +7,15 @@ external agents accumulate. The balance checked is
     = the same sum at the start,
 
 and its error is reported relative to the largest magnitude among the terms. Velocities are
-the leapfrog mid-step ones, so the balance closes to O(dt), not to round-off: E_kin at
+the leapfrog mid-step ones, so the balance does not close to round-off: E_kin at
 v(t + dt/2) is paired with E_strain at x(t) (an O(dt) offset while contacts are active, gone
-in free flight), and dissipated work is booked as F_d(t) . v(t - dt/2) dt rather than with
-the step's mean velocity (an O(dt) error that accumulates). Measured on bouncing balls
-(tests/dem/test_energy.py): about 1 % at 100 steps per contact duration, halving with dt.
+in free flight). The dashpot work is booked to second order, as the impulses' work
+F_d . (v(t - dt/2) + v(t + dt/2))/2 dt, telescoped over each contact (forces.py); Coulomb
+slip and local damping are booked with v(t - dt/2), an O(dt) error that accumulates.
+Measured (tests/dem/test_energy.py) at the default automatic step: 0.1 - 0.7 % on one
+collision (up to 20 % with the dashpot work booked at v(t - dt/2)), 0.7 % in a small
+gravity collapse (4 %); bouncing balls with friction about 0.1 % at 100 steps per contact duration,
+halving with dt (the slip's booking).
 """
 import numpy as np
 

@@ -21,8 +21,9 @@ from numba import njit
 from . import energy as en
 from . import kernels as kn
 from .clump import bodies_kinetic_energy, integrate_bodies, place_pebbles
-from .forces import ERR_NONFINITE, ERR_OVERLAP, pair_forces, wall_forces
-from .integrate import (integrate_balls, integrate_walls, kinetic_energy,
+from .forces import (ERR_NONFINITE, ERR_OVERLAP, pair_forces, pairs_dashpot_power,
+                     wall_forces, walls_dashpot_power)
+from .integrate import (contact_duration, integrate_balls, integrate_walls, kinetic_energy,
                         stiffness_timestep)
 from .neighbours import build_pairs, carry_history, max_displacement2
 from .ordering import spatial_order
@@ -77,6 +78,18 @@ def advance(n, pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fix
             kn_const, ks_const, gamma_n, gravity, local_damping, dt, max_overlap_fraction,
             energy, err):
     """Run up to n cycles; returns (cycles done, rebuild needed)."""
+    lp = np.array([emod, ks_over_kn, kn_const, ks_const, beta_n, beta_s, gamma_n])
+    # the contacts the law ran for at the last step (forces.py: the dashpot work): the
+    # call opens those active at its start and closes those active at its end
+    ran = np.zeros(pair_i.shape[0], np.uint8)
+    for p in range(pair_i.shape[0]):
+        ran[p] = 1 if pair_fn[p] != 0.0 or pair_bonded[p] != 0 else 0
+    wfn = np.zeros((pos.shape[0], wkind.shape[0]))
+    energy[en.E_DASHPOT] -= 0.25 * dt * pairs_dashpot_power(
+        pair_i, pair_j, ran, pair_shear, pair_bonded, pos, vel, angvel, radius, mass, lp, fric,
+        dp_mode, tenf, shearf, shear_limited, dt)
+    done = n
+    rebuild = False
     for s in range(n):
         force[:] = 0.0
         torque[:] = 0.0
@@ -84,15 +97,15 @@ def advance(n, pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fix
         wforce[:] = 0.0
         energy[en.E_STRAIN] = 0.0
         pair_forces(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos, vel, angvel,
-                    radius, mass, force, torque, fmag, emod, ks_over_kn, fric, beta_n, beta_s,
-                    dp_mode, tenf, shearf, shear_limited, kn_const, ks_const, gamma_n, dt,
-                    max_overlap_fraction, energy, err)
+                    radius, mass, inertia, fixed, force, torque, fmag, ran, lp, emod, ks_over_kn,
+                    fric, beta_n, beta_s, dp_mode, tenf, shearf, shear_limited, kn_const,
+                    ks_const, gamma_n, dt, max_overlap_fraction, energy, err)
         if err[0] != 0:
             return s, False
         wall_forces(wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric,
-                    wforce, wshear, pos, vel, angvel, radius, mass, force, torque, fmag, emod,
-                    ks_over_kn, beta_n, beta_s, dp_mode, kn_const, ks_const, gamma_n, dt,
-                    max_overlap_fraction, energy, err)
+                    wforce, wshear, pos, vel, angvel, radius, mass, inertia, fixed, force, torque,
+                    fmag, wfn, emod, ks_over_kn, beta_n, beta_s, dp_mode, kn_const, ks_const,
+                    gamma_n, dt, max_overlap_fraction, energy, err)
         if err[0] != 0:
             return s, False
         integrate_balls(pos, vel, angvel, force, torque, mass, inertia, fixed, body, gravity,
@@ -103,8 +116,16 @@ def advance(n, pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fix
                          torque, body, offset, gravity, local_damping, dt, energy)
         integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt, energy)
         if max_displacement2(pos, pos_ref) > half_skin2:
-            return s + 1, True
-    return n, False
+            done = s + 1
+            rebuild = True
+            break
+    energy[en.E_DASHPOT] += 0.25 * dt * (
+        pairs_dashpot_power(pair_i, pair_j, ran, pair_shear, pair_bonded, pos, vel, angvel,
+                            radius, mass, lp, fric, dp_mode, tenf, shearf, shear_limited, dt)
+        + walls_dashpot_power(wfn, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive,
+                              wfric, pos, vel, angvel, radius, mass, emod, ks_over_kn, beta_n,
+                              beta_s, dp_mode, kn_const, ks_const, gamma_n, dt))
+    return done, rebuild
 
 
 @njit(cache=True)
@@ -135,9 +156,10 @@ def active_contacts(pair_i, pair_j, pos, radius, bonded, count_bonds, body, with
 class Simulation:
     """A model, its contact parameters and the run controls.
 
-    gravity_m_s2: vector; local_damping: alpha (0 for dynamic stages); timestep_safety:
-    dt = safety * stiffness_timestep (recomputed at each neighbour rebuild) unless dt_s is
-    given; skin_m: Verlet skin; max_overlap_fraction: blow-up guard. energy and
+    gravity_m_s2: vector; local_damping: alpha (0 for dynamic stages); timestep_safety and
+    steps_per_contact: dt = min(safety * stiffness_timestep, contact_duration /
+    steps_per_contact) (recomputed at each neighbour rebuild) unless dt_s is given; skin_m:
+    Verlet skin; max_overlap_fraction: blow-up guard. energy and
     restore_dt_s resume a saved run (io.load_state) without recomputing anything.
     threads: numba threads for the cycle (None: the environment variable
     ``SOILIMPACT_THREADS``, else 1); results are bit-identical for any thread count. With
@@ -154,12 +176,15 @@ class Simulation:
 
     def __init__(self, model, params, gravity_m_s2=(0.0, 0.0, 0.0), local_damping=0.0,
                  timestep_safety=0.8, skin_m=2e-4, max_overlap_fraction=0.5, dt_s=None,
-                 energy=None, restore_dt_s=None, threads=None):
+                 energy=None, restore_dt_s=None, threads=None, steps_per_contact=20.0):
         self.model = model
         self.params = params
         self.gravity = np.asarray(gravity_m_s2, np.float64).reshape(3).copy()
         self.local_damping = float(local_damping)
         self.timestep_safety = float(timestep_safety)
+        self.steps_per_contact = float(steps_per_contact)
+        if not self.steps_per_contact > 0.0:
+            raise ValueError(f"steps_per_contact must be > 0, not {steps_per_contact}")
         self.skin_m = float(skin_m)
         self.max_overlap_fraction = float(max_overlap_fraction)
         self.fixed_dt = dt_s
@@ -307,11 +332,17 @@ class Simulation:
             self.dt_s = float(self.fixed_dt)
             return
         m, p = self.model, self.params
-        dt = stiffness_timestep(m.pair_i, m.pair_j, m.pos_m, m.radius_m, m.mass_kg,
-                                m.inertia_kg_m2, m.body, m.fixed, m.bpos_m, m.bmass_kg,
-                                m.binertia_kg_m2, m.wkind, m.wactive, p.emod_Pa, p.ks_over_kn,
-                                p.dp_nratio, p.dp_sratio, p.kn_const_N_m, p.ks_const_N_m)
-        self.dt_s = self.timestep_safety * dt
+        dt = stiffness_timestep(m.pair_i, m.pair_j, m.pair_bonded, m.pos_m, m.radius_m,
+                                m.mass_kg, m.inertia_kg_m2, m.body, m.fixed, m.bpos_m,
+                                m.bmass_kg, m.binertia_kg_m2, m.wkind, m.wactive, p.emod_Pa,
+                                p.ks_over_kn, p.dp_nratio, p.dp_sratio, p.kn_const_N_m,
+                                p.ks_const_N_m)
+        # every pair of the neighbour list resolved (those about to touch too): the
+        # stability bound alone leaves a soft contact a handful of steps
+        t_c = contact_duration(m.pair_i, m.pair_j, m.radius_m, m.mass_kg, m.fixed, m.wmass_kg,
+                               m.wactive, p.emod_Pa, p.ks_over_kn, p.dp_nratio,
+                               p.kn_const_N_m, p.gamma_n_per_s)
+        self.dt_s = min(self.timestep_safety * dt, t_c / self.steps_per_contact)
 
     # ---------------------------------------------------------------- stepping
     def _advance(self, n):

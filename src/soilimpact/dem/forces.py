@@ -6,6 +6,23 @@ Results: ``force``/``torque`` per ball, ``fmag`` (sum of contact-force magnitude
 unbalanced-force ratio), ``wforce`` (force of the balls on each wall), the stored contact
 state (shear force, linear normal force, bond flag) and the energy terms. An overlap beyond
 ``max_overlap_fraction`` of the smaller radius sets ``err`` = (1, ball i, ball j) and stops.
+
+Dashpot work. A dashpot force F_d(t_n) changes the velocities from t_n - dt/2 to
+t_n + dt/2 as an impulse, whose work is F_d . (u_- + u_+)/2 dt (u the relative velocity at
+the contact); the loops have u_- only, and F_d . u_- dt alone is first order, its error
+concentrated where the dashpot switches on and off (~ 1 / steps per contact). With a
+constant c, F_d = -c u_- and the difference telescopes over a contact's steps (per
+direction, cn and cs): sum c u_- . du dt/2 = c dt/4 (|u_last|^2 - |u_first|^2 - sum |du|^2),
+du = u_+ - u_-. So the work is booked as F_d . u_- dt - c dt/4 |du|^2 each step, du the
+change its own force makes (``dashpot_du_term``: exact for an isolated contact, second
+order in a packing), less a quarter of F_d . u_- dt at a contact's first step, plus a
+quarter of the dashpot power P = -F_d . u at the step that finds it gone
+(``pair_dashpot_power``, ``wall_dashpot_power``): second order, without the velocities
+after the step, which the loops over contacts do not have. A call opens the contacts active
+at its start and closes those active at its end the same way (``ran``, ``wfn``: the law ran
+for it at the last step). Second order for a constant dashpot (dp_mode 0, the engine's
+default); a dashpot that switches within a contact (dp_mode 1 - 3, bond breakage) leaves a
+first-order term at the switch.
 """
 import math
 
@@ -19,11 +36,117 @@ ERR_OVERLAP = 1
 ERR_NONFINITE = 2
 
 
+@njit(cache=True, inline="always")
+def pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx, vjy,
+                       vjz, wjx, wjy, wjz, fsx, fsy, fsz, bonded, lp, fric, dp_mode, tenf,
+                       shearf, shear_limited, dt):
+    """-F_d . u of the law at a ball pair's state (j - i = d, spins w, stored shear force,
+    bond flag), touching or not: the dashpot's power at a contact's first or last step
+    (module docstring). lp = (emod, ks_over_kn, kn_const, ks_const, beta_n, beta_s,
+    gamma_n)."""
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if d == 0.0:
+        return 0.0
+    nx = dx / d
+    ny = dy / d
+    nz = dz / d
+    overlap = ri + rj - d
+    ai = ri - 0.5 * overlap
+    aj = rj - 0.5 * overlap
+    vrx = (vjx - aj * (wjy * nz - wjz * ny)) - (vix + ai * (wiy * nz - wiz * ny))
+    vry = (vjy - aj * (wjz * nx - wjx * nz)) - (viy + ai * (wiz * nx - wix * nz))
+    vrz = (vjz - aj * (wjx * ny - wjy * nx)) - (viz + ai * (wix * ny - wiy * nx))
+    kn, ks = ball_ball_stiffness(ri, rj, lp[0], lp[1], lp[2], lp[3])
+    cn, cs = dashpot_coefficients(mi * mj / (mi + mj), kn, ks, lp[4], lp[5], lp[6])
+    r = linear_cbond(nx, ny, nz, overlap, vrx, vry, vrz, fsx, fsy, fsz, bonded, kn, ks, cn,
+                     cs, fric, dp_mode, tenf, shearf, shear_limited, dt)
+    vn = vrx * nx + vry * ny + vrz * nz
+    return -(r[4] * vn + r[5] * vrx + r[6] * vry + r[7] * vrz)
+
+
+@njit(cache=True, inline="always")
+def dashpot_du_term(fx, fy, fz, nx, ny, nz, im, ir, cn, cs, dt):
+    """c dt/4 |du|^2 (normal and shear parts), du = dt (F_n im + F_t (im + ir)) the change
+    of the contact's relative velocity its own force F makes (im: the two inverse masses,
+    ir: a^2 / I of the two, 0 for a fixed ball): the telescoped dashpot work's second-order
+    remainder (module docstring), exact for a contact alone."""
+    fnn = fx * nx + fy * ny + fz * nz
+    tx = fx - fnn * nx
+    ty = fy - fnn * ny
+    tz = fz - fnn * nz
+    dun = dt * fnn * im
+    dut = dt * (im + ir)
+    return 0.25 * dt * (cn * dun * dun + cs * dut * dut * (tx * tx + ty * ty + tz * tz))
+
+
+@njit(cache=True, inline="always")
+def wall_dashpot_power(overlap, nx, ny, nz, r, vx, vy, vz, wx, wy, wz, wvx, wvy, wvz, kn, ks,
+                       cn, cs, fric, dp_mode, dt):
+    """-F_d . u of the law at a ball-wall state, touching or not (as pair_dashpot_power)."""
+    a = r - 0.5 * overlap
+    vrx = vx - a * (wy * nz - wz * ny) - wvx
+    vry = vy - a * (wz * nx - wx * nz) - wvy
+    vrz = vz - a * (wx * ny - wy * nx) - wvz
+    q = linear_cbond(nx, ny, nz, overlap, vrx, vry, vrz, 0.0, 0.0, 0.0, 0, kn, ks, cn, cs,
+                     fric, dp_mode, 0.0, 0.0, False, dt)
+    vn = vrx * nx + vry * ny + vrz * nz
+    return -(q[4] * vn + q[5] * vrx + q[6] * vry + q[7] * vrz)
+
+
+@njit(cache=True)
+def pairs_dashpot_power(pair_i, pair_j, sel, pair_shear, pair_bonded, pos, vel, angvel, radius,
+                        mass, lp, fric, dp_mode, tenf, shearf, shear_limited, dt):
+    """The sum of pair_dashpot_power over the pairs p with sel[p] != 0, at their state."""
+    total = 0.0
+    for p in range(pair_i.shape[0]):
+        if sel[p] == 0:
+            continue
+        i = pair_i[p]
+        j = pair_j[p]
+        total += pair_dashpot_power(
+            pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2], radius[i],
+            radius[j], mass[i], mass[j], vel[i, 0], vel[i, 1], vel[i, 2], angvel[i, 0],
+            angvel[i, 1], angvel[i, 2], vel[j, 0], vel[j, 1], vel[j, 2], angvel[j, 0],
+            angvel[j, 1], angvel[j, 2], pair_shear[p, 0], pair_shear[p, 1], pair_shear[p, 2],
+            pair_bonded[p], lp, fric, dp_mode, tenf, shearf, shear_limited, dt)
+    return total
+
+
+@njit(cache=True)
+def walls_dashpot_power(wfn, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive,
+                        wfric, pos, vel, angvel, radius, mass, emod, ks_over_kn, beta_n, beta_s,
+                        dp_mode, kn_const, ks_const, gamma_n, dt):
+    """The sum of wall_dashpot_power over the ball-wall contacts with wfn != 0."""
+    total = 0.0
+    for w in range(wkind.shape[0]):
+        if not wactive[w]:
+            continue
+        for i in range(pos.shape[0]):
+            if wfn[i, w] == 0.0:
+                continue
+            r = radius[i]
+            overlap, nx, ny, nz = wall_contact(
+                wkind[w], wpoint[w, 0], wpoint[w, 1], wpoint[w, 2], wdir[w, 0], wdir[w, 1],
+                wdir[w, 2], wradius[w], wextent[w, 0], wextent[w, 1], pos[i, 0], pos[i, 1],
+                pos[i, 2], r)
+            kn, ks = ball_wall_stiffness(r, emod, ks_over_kn, kn_const, ks_const)
+            mc = mass[i] if wmass[w] <= 0.0 else mass[i] * wmass[w] / (mass[i] + wmass[w])
+            cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
+            total += wall_dashpot_power(overlap, nx, ny, nz, r, vel[i, 0], vel[i, 1], vel[i, 2],
+                                        angvel[i, 0], angvel[i, 1], angvel[i, 2], wvel[w, 0],
+                                        wvel[w, 1], wvel[w, 2], kn, ks, cn, cs, wfric[w],
+                                        dp_mode, dt)
+    return total
+
+
 @njit(cache=True)
 def pair_forces(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos, vel, angvel, radius,
-                mass, force, torque, fmag, emod, ks_over_kn, fric, beta_n, beta_s, dp_mode,
-                tenf, shearf, shear_limited, kn_const, ks_const, gamma_n, dt,
+                mass, inertia, fixed, force, torque, fmag, ran, lp, emod, ks_over_kn, fric,
+                beta_n, beta_s,
+                dp_mode, tenf, shearf, shear_limited, kn_const, ks_const, gamma_n, dt,
                 max_overlap_fraction, energy, err):
+    """ran[p]: 1 where the law ran for pair p at the last step (the dashpot work's first and
+    last steps of a contact, module docstring); lp as pair_dashpot_power."""
     strain = 0.0
     dash = 0.0
     slip = 0.0
@@ -40,6 +163,13 @@ def pair_forces(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos, vel, angv
         d2 = dx * dx + dy * dy + dz * dz
         bonded = pair_bonded[p]
         if bonded == 0 and d2 >= rsum * rsum:
+            if ran[p]:                             # its last step was the one before
+                dash += 0.25 * dt * pair_dashpot_power(
+                    dx, dy, dz, ri, rj, mass[i], mass[j], vel[i, 0], vel[i, 1], vel[i, 2],
+                    angvel[i, 0], angvel[i, 1], angvel[i, 2], vel[j, 0], vel[j, 1], vel[j, 2],
+                    angvel[j, 0], angvel[j, 1], angvel[j, 2], 0.0, 0.0, 0.0, 0, lp, fric,
+                    dp_mode, tenf, shearf, shear_limited, dt)
+                ran[p] = 0
             pair_shear[p, 0] = 0.0                 # contact gone: history forgotten
             pair_shear[p, 1] = 0.0
             pair_shear[p, 2] = 0.0
@@ -102,7 +232,14 @@ def pair_forces(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos, vel, angv
         fmag[j] += fm
         strain += 0.5 * fn * fn / kn + 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
         vn = vrx * nx + vry * ny + vrz * nz
-        dash -= (fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+        e_dash = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+        im = (0.0 if fixed[i] else 1.0 / mass[i]) + (0.0 if fixed[j] else 1.0 / mass[j])
+        ir = ((0.0 if fixed[i] else ai * ai / inertia[i])
+              + (0.0 if fixed[j] else aj * aj / inertia[j]))
+        dash += e_dash - dashpot_du_term(fx, fy, fz, nx, ny, nz, im, ir, cn, cs, dt)
+        if not ran[p]:                             # its first step
+            dash -= 0.25 * e_dash
+            ran[p] = 1
         slip += d_slip
         brk += d_bond
     energy[1] += strain
@@ -113,9 +250,11 @@ def pair_forces(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos, vel, angv
 
 @njit(cache=True)
 def wall_forces(wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce,
-                wshear, pos, vel, angvel, radius, mass, force, torque, fmag, emod, ks_over_kn,
-                beta_n, beta_s, dp_mode, kn_const, ks_const, gamma_n, dt,
+                wshear, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, fmag, wfn,
+                emod, ks_over_kn, beta_n, beta_s, dp_mode, kn_const, ks_const, gamma_n, dt,
                 max_overlap_fraction, energy, err):
+    """wfn[i, w]: the linear normal force of ball i on wall w at the last step, 0 when apart
+    (the dashpot work's first and last steps of a contact, module docstring)."""
     strain = 0.0
     dash = 0.0
     slip = 0.0
@@ -131,6 +270,16 @@ def wall_forces(wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfr
                 wdir[w, 2], wradius[w], wextent[w, 0], wextent[w, 1], pos[i, 0], pos[i, 1],
                 pos[i, 2], r)
             if overlap <= 0.0:
+                if wfn[i, w] != 0.0:               # its last step was the one before
+                    kn, ks = ball_wall_stiffness(r, emod, ks_over_kn, kn_const, ks_const)
+                    mc = mass[i] if wmass[w] <= 0.0 else mass[i] * wmass[w] / (mass[i]
+                                                                               + wmass[w])
+                    cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
+                    dash += 0.25 * dt * wall_dashpot_power(
+                        overlap, nx, ny, nz, r, vel[i, 0], vel[i, 1], vel[i, 2], angvel[i, 0],
+                        angvel[i, 1], angvel[i, 2], wvel[w, 0], wvel[w, 1], wvel[w, 2], kn, ks,
+                        cn, cs, wfric[w], dp_mode, dt)
+                    wfn[i, w] = 0.0
                 wshear[i, w, 0] = 0.0
                 wshear[i, w, 1] = 0.0
                 wshear[i, w, 2] = 0.0
@@ -168,7 +317,14 @@ def wall_forces(wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfr
             fmag[i] += math.sqrt(fx * fx + fy * fy + fz * fz)
             strain += 0.5 * fn * fn / kn + 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
             vn = vrx * nx + vry * ny + vrz * nz
-            dash -= (fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+            e_dash = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+            im = ((0.0 if fixed[i] else 1.0 / mass[i])
+                  + (1.0 / wmass[w] if wmass[w] > 0.0 else 0.0))
+            ir = 0.0 if fixed[i] else a * a / inertia[i]
+            dash += e_dash - dashpot_du_term(fx, fy, fz, nx, ny, nz, im, ir, cn, cs, dt)
+            if wfn[i, w] == 0.0:                   # its first step
+                dash -= 0.25 * e_dash
+            wfn[i, w] = fn
             slip += d_slip
             brk += d_bond
             if wmass[w] <= 0.0:                    # a driven wall does work on the balls

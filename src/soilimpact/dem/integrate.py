@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .contact import ball_ball_stiffness, ball_wall_stiffness
+from .contact import ball_ball_stiffness, ball_wall_stiffness, dashpot_coefficients
 from .forces import ERR_NONFINITE
 
 
@@ -95,17 +95,70 @@ def kinetic_energy(vel, angvel, mass, inertia, body, fixed):
     return e
 
 
+@njit(cache=True, inline="always")
+def damped_half_period(kn, c, m_osc):
+    """t_c = pi / w_d of the mass m_osc on a spring kn with a dashpot c: the duration of a
+    normal contact (pi / w0 when overdamped: no rebound, but its natural period is still
+    to be resolved)."""
+    w0 = math.sqrt(kn / m_osc)
+    zeta = c / (2.0 * math.sqrt(kn * m_osc))
+    if zeta < 1.0:
+        return math.pi / (w0 * math.sqrt(1.0 - zeta * zeta))
+    return math.pi / w0
+
+
 @njit(cache=True)
-def stiffness_timestep(pair_i, pair_j, pos, radius, mass, inertia, body, fixed, bpos, bmass,
-                       binertia, wkind, wactive, emod, ks_over_kn, beta_n, beta_s,
+def contact_duration(pair_i, pair_j, radius, mass, fixed, wmass, wactive, emod, ks_over_kn,
+                     beta_n, kn_const=0.0, gamma_n=0.0):
+    """Shortest damped normal contact duration t_c (``damped_half_period``) of every pair of
+    the neighbour list, touching or not (the contacts about to form count), and of every
+    free ball or pebble against a rigid wall (whether one is near or not, as the stiffness
+    bound counts one) and against each active wall with mass.
+
+    The law's dashpot c = 2 beta_n sqrt(m_c kn) + m_c gamma_n (m_c of the stored masses: a
+    pebble's is its clump's); the mass that oscillates is m_c, or the free ball's own mass
+    against a fixed ball (held: it does not move back)."""
+    tc = np.inf
+    for p in range(pair_i.shape[0]):
+        i = pair_i[p]
+        j = pair_j[p]
+        fi = fixed[i] != 0
+        fj = fixed[j] != 0
+        if fi and fj:
+            continue
+        kn, ks = ball_ball_stiffness(radius[i], radius[j], emod, ks_over_kn, kn_const, 0.0)
+        mc = mass[i] * mass[j] / (mass[i] + mass[j])
+        cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, 0.0, gamma_n)
+        m_osc = mass[j] if fi else (mass[i] if fj else mc)
+        tc = min(tc, damped_half_period(kn, cn, m_osc))
+    for i in range(radius.shape[0]):
+        if fixed[i]:
+            continue
+        kn, ks = ball_wall_stiffness(radius[i], emod, ks_over_kn, kn_const, 0.0)
+        cn, cs = dashpot_coefficients(mass[i], kn, ks, beta_n, 0.0, gamma_n)
+        tc = min(tc, damped_half_period(kn, cn, mass[i]))
+        for w in range(wmass.shape[0]):
+            if wactive[w] and wmass[w] > 0.0:
+                mc = mass[i] * wmass[w] / (mass[i] + wmass[w])
+                cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, 0.0, gamma_n)
+                tc = min(tc, damped_half_period(kn, cn, mc))
+    return tc
+
+
+@njit(cache=True)
+def stiffness_timestep(pair_i, pair_j, pair_bonded, pos, radius, mass, inertia, body, fixed,
+                       bpos, bmass, binertia, wkind, wactive, emod, ks_over_kn, beta_n, beta_s,
                        kn_const=0.0, ks_const=0.0):
     """Largest stable step sqrt(m / k) over all bodies, PFC style, before the safety factor.
 
-    k sums, per body, kn + ks of its current (and just-touching) contacts; the rotational
+    k sums, per body, kn + ks of its current (and just-touching) contacts and of its bonded
+    pairs (a bond carries its springs at a gap too); the rotational
     stiffness sums ks a^2 with a the lever arm. Dashpots inflate the stiffness by
     1 / (sqrt(1 + beta^2) - beta)^2 (Itasca's rule). Every ball also counts one wall contact
     (a wall it may touch, or the first new contact), so free flight never yields an
-    unbounded step.
+    unbounded step. (This bound is about stability, which leapfrog keeps up to
+    2 sqrt(m / k): with the wall contact's worth counted, the contacts about to form do not
+    break it; their resolution is ``contact_duration``'s.)
     """
     n = pos.shape[0]
     fn_ = 1.0 / (math.sqrt(1.0 + beta_n * beta_n) - beta_n) ** 2
@@ -117,7 +170,7 @@ def stiffness_timestep(pair_i, pair_j, pos, radius, mass, inertia, body, fixed, 
         j = pair_j[p]
         d = math.sqrt((pos[j, 0] - pos[i, 0]) ** 2 + (pos[j, 1] - pos[i, 1]) ** 2
                       + (pos[j, 2] - pos[i, 2]) ** 2)
-        if d > radius[i] + radius[j]:
+        if d > radius[i] + radius[j] and pair_bonded[p] == 0:
             continue
         kn, ks = ball_ball_stiffness(radius[i], radius[j], emod, ks_over_kn, kn_const, ks_const)
         k = kn * fn_ + ks * fs_

@@ -62,6 +62,7 @@ def save_state(path, sim, meta=None, extra=None):
             s.attrs["gravity_m_s2"] = sim.gravity
             s.attrs["local_damping"] = sim.local_damping
             s.attrs["timestep_safety"] = sim.timestep_safety
+            s.attrs["steps_per_contact"] = sim.steps_per_contact
             s.attrs["skin_m"] = sim.skin_m
             s.attrs["max_overlap_fraction"] = sim.max_overlap_fraction
             s.attrs["fixed_dt"] = -1.0 if sim.fixed_dt is None else float(sim.fixed_dt)
@@ -113,6 +114,8 @@ def load_state(path):
         sim = Simulation(model, params, gravity_m_s2=s.attrs["gravity_m_s2"],
                          local_damping=float(s.attrs["local_damping"]),
                          timestep_safety=float(s.attrs["timestep_safety"]),
+                         # (files written before the contact-duration bound: its default)
+                         steps_per_contact=float(s.attrs.get("steps_per_contact", 20.0)),
                          skin_m=float(s.attrs["skin_m"]),
                          max_overlap_fraction=float(s.attrs["max_overlap_fraction"]),
                          dt_s=None if fixed_dt < 0 else fixed_dt,

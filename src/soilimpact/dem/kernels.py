@@ -33,6 +33,13 @@ Per cycle, one sweep over the balls in index order, block by block (``range_step
   data is still in cache; the rows ahead of the sweep are prefetched, as far ahead as the
   block's pairs reach in memory (``classify``, PF_MARGIN).
 
+The dashpot work is booked to second order as in forces.py: each contact's -F_d . u dt
+less its du term (``du_batch``), a quarter of it off at a contact's first step (found where
+the pairs apart are tested, and at a wall candidate whose force was 0 at the last step), a
+quarter of the dashpot power on at the step that finds it gone, and the call's contacts
+opened and closed by ``contacts_dashpot_power``. Only that du term is in the loop over
+contacts; the rest is in branches taken once per contact.
+
 Indices into the hot arrays are unsigned (uint32 pair indices, np.uint64 loop positions):
 numba emits negative-index wraparound code for every signed index, about 10 % of a cycle.
 
@@ -78,17 +85,21 @@ from numba.extending import intrinsic
 from .clump import integrate_bodies
 from .contact import (ball_ball_stiffness, ball_wall_stiffness, dashpot_coefficients,
                       linear_cbond)
-from .forces import ERR_NONFINITE, ERR_OVERLAP
+from .forces import (ERR_NONFINITE, ERR_OVERLAP, dashpot_du_term, pair_dashpot_power,
+                     wall_dashpot_power)
 from .integrate import integrate_walls
 from .neighbours import displacement2
 from .walls import wall_contact, wall_in_reach
 
 BALL_BLOCK = 128        # balls per energy block (and granule of the threads' ranges)
-NX = 13                 # per cross pair: fx fy fz, n x F, ai, aj, |F|, dash, slip, bond, on
+NX = 14                 # per cross pair: fx fy fz, n x F, ai, aj, |F|, dash, slip, bond, on,
+                        # and -F_d . u dt (a contact's first step: forces.py, dashpot work)
 
 # packed ball row, the working state of the balls during a call: x y z, v, w, r, m, 1/m,
-# 1/I, mode (0 free, 1 fixed, 2 pebble); 16 doubles, two cache lines
+# 1/I, mode (0 free, 1 fixed, 2 pebble), and 1/m, 1/I of a ball that moves (0 when fixed:
+# forces.dashpot_du_term); 16 doubles, two cache lines
 BS_X, BS_V, BS_W, BS_R, BS_M, BS_IM, BS_II, BS_MODE = 0, 3, 6, 9, 10, 11, 12, 13
+BS_MIM, BS_MII = 14, 15
 NBS = 16
 
 # Threads on a shared machine: a cycle in parallel lasts as long as its slowest range,
@@ -279,6 +290,34 @@ def cpu_relax(typingctx):
     return types.void(), codegen
 
 
+
+@njit(cache=True)
+def pair_state_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx, vjy, vjz,
+                     wjx, wjy, wjz, fsx, fsy, fsz, bonded, lp, fric, dp_mode, tenf, shearf,
+                     shear_limited, dt):
+    """forces.pair_dashpot_power, out of line: a rare branch of the loops (inlined, its code
+    made them slower)."""
+    return pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx,
+                              vjy, vjz, wjx, wjy, wjz, fsx, fsy, fsz, bonded, lp, fric, dp_mode,
+                              tenf, shearf, shear_limited, dt)
+
+
+@njit(cache=True)
+def pair_power_call(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx, vjy, vjz,
+                    wjx, wjy, wjz, lp, fric, dp_mode, tenf, shearf, shear_limited, dt):
+    """pair_state_power of an unbonded pair without shear history (one that separated)."""
+    return pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx,
+                              vjy, vjz, wjx, wjy, wjz, 0.0, 0.0, 0.0, 0, lp, fric, dp_mode,
+                              tenf, shearf, shear_limited, dt)
+
+
+@njit(cache=True)
+def wall_power_call(overlap, nx, ny, nz, r, vx, vy, vz, wx, wy, wz, wvx, wvy, wvz, kn, ks, cn,
+                    cs, fric, dp_mode, dt):
+    """forces.wall_dashpot_power, out of line (as pair_power_call)."""
+    return wall_dashpot_power(overlap, nx, ny, nz, r, vx, vy, vz, wx, wy, wz, wvx, wvy, wvz,
+                              kn, ks, cn, cs, fric, dp_mode, dt)
+
 # ---------------------------------------------------------------- set-up (per rebuild)
 @njit(cache=True)
 def prepare_pairs(pair_i, pair_j, mass, inertia, n_balls, pi, pj, iptr, inv):
@@ -333,6 +372,8 @@ def pack_balls(pos, vel, angvel, radius, mass, inv, fixed, body, bs):
         bs[b, BS_IM] = inv[b, 0]
         bs[b, BS_II] = inv[b, 1]
         bs[b, BS_MODE] = 2.0 if body[b] >= 0 else (1.0 if fixed[b] else 0.0)
+        bs[b, BS_MIM] = 0.0 if fixed[b] else inv[b, 0]
+        bs[b, BS_MII] = 0.0 if fixed[b] else inv[b, 1]
 
 
 @njit(cache=True)
@@ -645,7 +686,9 @@ O_FX, O_FY, O_FZ, O_CX, O_CY, O_CZ = 17, 18, 19, 20, 21, 22
 O_SX, O_SY, O_SZ, O_FN, O_DASH, O_SLIP, O_BOND, O_FLAG = 23, 24, 25, 26, 27, 28, 29, 30
 # radii and masses of the two balls (pairs: the law's constants are formed from them)
 R_RI, R_RJ, R_MI, R_MJ = 31, 32, 33, 34
-NF = 35
+# the dashpot work's second-order remainder (forces.dashpot_du_term): its inputs, output
+F_IM, F_IR, O_DU = 35, 36, 37
+NF = 38
 FLAG_FALLBACK = 1.0     # not an unbonded contact with kn * overlap > 0: the full law
 
 
@@ -730,6 +773,27 @@ def law_batch(n, buf, dp_mode, dt):
         buf[O_SLIP * KS + k] = d_slip
         buf[O_BOND * KS + k] = 0.0
         buf[O_FLAG * KS + k] = 0.0 if kn * overlap > 0.0 else FLAG_FALLBACK
+
+
+@njit(cache=True, error_model="numpy")
+def du_batch(n, buf, shear_dashpot, dt):
+    """O_DU = forces.dashpot_du_term of the n contacts of a batch, once the law (and its
+    fallback lanes) gave their forces: a loop of its own, which vectorizes. Without shear
+    dashpots (cs = 0: the benchmark workloads) its shear part, 0, is not formed (nor F_IR
+    gathered): the same bits."""
+    if not shear_dashpot:
+        for k in range(n):
+            fnn = (buf[O_FX * KS + k] * buf[F_NX * KS + k]
+                   + buf[O_FY * KS + k] * buf[F_NY * KS + k]
+                   + buf[O_FZ * KS + k] * buf[F_NZ * KS + k])
+            dun = dt * fnn * buf[F_IM * KS + k]
+            buf[O_DU * KS + k] = 0.25 * dt * (buf[F_CN * KS + k] * dun * dun + 0.0)
+        return
+    for k in range(n):
+        buf[O_DU * KS + k] = dashpot_du_term(
+            buf[O_FX * KS + k], buf[O_FY * KS + k], buf[O_FZ * KS + k], buf[F_NX * KS + k],
+            buf[F_NY * KS + k], buf[F_NZ * KS + k], buf[F_IM * KS + k], buf[F_IR * KS + k],
+            buf[F_CN * KS + k], buf[F_CS * KS + k], dt)
 
 
 @njit(cache=True, error_model="numpy")
@@ -860,6 +924,12 @@ def cross_group(xlist, xg, g0, g1, xbuf, pair_i, pair_j, pair_shear, pair_fn, pa
             pair_fn[p] = 0.0
             for c in range(NX):
                 xbuf[k, c] = 0.0
+            # the closing quarter, for i's range should the pair have been in contact at the
+            # last step (only that range knows; a bond broken then may leave a gap)
+            xbuf[k, 9] = 0.25 * dt * pair_power_call(
+                dx, dy, dz, ri, rj, bs[i, BS_M], bs[j, BS_M], bs[i, 3], bs[i, 4], bs[i, 5],
+                bs[i, 6], bs[i, 7], bs[i, 8], bs[j, 3], bs[j, 4], bs[j, 5], bs[j, 6], bs[j, 7],
+                bs[j, 8], lp, fric, dp_mode, tenf, shearf, shear_limited, dt)
             continue
         d = math.sqrt(d2)
         overlap = rsum - d
@@ -904,6 +974,9 @@ def cross_group(xlist, xg, g0, g1, xbuf, pair_i, pair_j, pair_shear, pair_fn, pa
         acc[j, 5] -= aj * cz
         acc[j, 6] += fm
         vn = vrx * nx + vry * ny + vrz * nz
+        e_dash = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+        im = bs[i, BS_MIM] + bs[j, BS_MIM]
+        ir = ai * ai * bs[i, BS_MII] + aj * aj * bs[j, BS_MII]
         xbuf[k, 0] = fx
         xbuf[k, 1] = fy
         xbuf[k, 2] = fz
@@ -913,10 +986,11 @@ def cross_group(xlist, xg, g0, g1, xbuf, pair_i, pair_j, pair_shear, pair_fn, pa
         xbuf[k, 6] = ai
         xbuf[k, 7] = aj
         xbuf[k, 8] = fm
-        xbuf[k, 9] = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+        xbuf[k, 9] = e_dash - dashpot_du_term(fx, fy, fz, nx, ny, nz, im, ir, cn, cs, dt)
         xbuf[k, 10] = d_slip
         xbuf[k, 11] = d_bond
         xbuf[k, 12] = 1.0
+        xbuf[k, 13] = e_dash
     return -1
 
 
@@ -964,7 +1038,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
     blk0 = lo // BALL_BLOCK
     blk1 = (hi + BALL_BLOCK - 1) // BALL_BLOCK
     for blk in range(blk0, blk1):
-        for c in range(3):
+        for c in range(4):
             pe[blk, c] = 0.0
         for c in range(7):
             be[blk, c] = 0.0
@@ -972,6 +1046,8 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
     thr_all = 2.0 * math.sqrt(d2now)               # (FAR_REL: the bound for every pair)
     buf = np.zeros(NF * KS)
     typ = np.zeros(KB, np.int64)
+    ge = np.zeros(KB)                              # a lane's closing quarter (forces.py)
+    shear_p = lp[5] != 0.0                         # pairs' shear dashpots (du_batch)
     wsh2 = wshear.reshape((wshear.shape[0], wshear.shape[1] * 3))   # (for prefetch)
     # ---- the sweep, block by block of balls. New contacts among the block's pairs apart
     # at the last cycle, merged into its list of pairs in contact. Then those pairs in
@@ -1031,6 +1107,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
         # pairs apart at the last cycle: new contacts? (those still apart compacted in place)
         nnew = 0
         nrem = 0
+        first = 0.0                                # new contacts' first-step quarters
         for q in range(ni):
             p = ilist[np.uint64(s0 + q)]
             j = pair_j[p]
@@ -1038,6 +1115,8 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                 while xlist[xq] < p:
                     xq += 1
                 act = xbuf[xq, 12] != 0.0
+                if act:
+                    first -= 0.25 * xbuf[xq, 13]
             else:
                 i = pair_i[p]
                 dx = bs[j, 0] - bs[i, 0]
@@ -1045,6 +1124,13 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                 dz = bs[j, 2] - bs[i, 2]
                 rsum = bs[i, BS_R] + bs[j, BS_R]
                 act = pair_bonded[p] != 0 or dx * dx + dy * dy + dz * dz < rsum * rsum
+                if act:                            # (the law's -F_d . u dt at this state,
+                    first -= 0.25 * (dt * pair_state_power(    # the bits of cross_group's)
+                        dx, dy, dz, bs[i, BS_R], bs[j, BS_R], bs[i, BS_M], bs[j, BS_M],
+                        bs[i, 3], bs[i, 4], bs[i, 5], bs[i, 6], bs[i, 7], bs[i, 8], bs[j, 3],
+                        bs[j, 4], bs[j, 5], bs[j, 6], bs[j, 7], bs[j, 8], pair_shear[p, 0],
+                        pair_shear[p, 1], pair_shear[p, 2], pair_bonded[p], lp, fric,
+                        dp_mode, tenf, shearf, shear_limited, dt))
             ilist[np.uint64(s0 + nrem)] = p
             nwbuf[np.uint64(s0 + nnew)] = p
             if act:
@@ -1070,6 +1156,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
             changes += nnew
         else:
             L = alist[s0:s0 + na]
+        pe[blk, 3] = first
         nL = L.shape[0]
         nsurv = 0                                  # pairs still in contact (alist, in place)
         ngone = 0                                  # pairs that separated (gbuf)
@@ -1094,7 +1181,12 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                     d2 = dx * dx + dy * dy + dz * dz
                     bonded = pair_bonded[p]
                     if bonded == 0 and d2 >= rsum * rsum:
-                        typ[k] = 0                     # contact gone
+                        typ[k] = 0                     # contact gone: its closing quarter
+                        ge[k] = 0.25 * dt * pair_power_call(
+                            dx, dy, dz, ri, rj, bs[i, BS_M], bs[j, BS_M], bs[i, 3], bs[i, 4],
+                            bs[i, 5], bs[i, 6], bs[i, 7], bs[i, 8], bs[j, 3], bs[j, 4],
+                            bs[j, 5], bs[j, 6], bs[j, 7], bs[j, 8], lp, fric, dp_mode, tenf,
+                            shearf, shear_limited, dt)
                         continue
                     d = math.sqrt(d2)
                     overlap = rsum - d
@@ -1127,6 +1219,9 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                     buf[R_MJ * KS + k] = bs[j, BS_M]
                     buf[F_AI * KS + k] = ai
                     buf[F_AJ * KS + k] = aj
+                    buf[F_IM * KS + k] = bs[i, BS_MIM] + bs[j, BS_MIM]
+                    if shear_p:
+                        buf[F_IR * KS + k] = ai * ai * bs[i, BS_MII] + aj * aj * bs[j, BS_MII]
                     typ[k] = 3 if bonded != 0 else 1
                 pair_law_batch(nb_, buf, fric, dp_mode, dt, lp)
                 for k in range(nb_):
@@ -1135,6 +1230,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                         p = L[np.uint64(q0 + k)]
                         pair_bonded[p] = law_fallback(k, buf, pair_bonded[p], tenf, shearf,
                                                       shear_limited, dp_mode, dt)
+                du_batch(nb_, buf, lp[5] != 0.0, dt)
                 for k in range(nb_):
                     p = L[np.uint64(q0 + k)]
                     i = pair_i[p]
@@ -1150,6 +1246,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                         lb = 0.0
                     t = typ[k]
                     if t == 0:
+                        ld += ge[k]
                         pair_shear[p, 0] = 0.0         # contact gone: history forgotten
                         pair_shear[p, 1] = 0.0
                         pair_shear[p, 2] = 0.0
@@ -1163,6 +1260,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                         while xlist[xp] < p:
                             xp += 1
                         if xbuf[xp, 12] == 0.0:
+                            ld += xbuf[xp, 9]          # (gone: its closing quarter)
                             gbuf[np.uint64(s0 + ngone)] = p
                             ngone += 1
                             changes += 1
@@ -1213,7 +1311,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                         fm = math.sqrt(fx * fx + fy * fy + fz * fz)
                         acc[i, 6] += fm
                         acc[j, 6] += fm
-                    ld += buf[O_DASH * KS + k]
+                    ld += buf[O_DASH * KS + k] - buf[O_DU * KS + k]
                     ls += buf[O_SLIP * KS + k]
                     lb += buf[O_BOND * KS + k]
             lim = pair_i[L[q1]] if q1 < nL else b_hi
@@ -1235,11 +1333,21 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                             bs[b, 0], bs[b, 1], bs[b, 2], r)
                         if overlap <= 0.0:
                             typ[k] = 0
+                            ge[k] = 0.0
+                            if wout[c, 3] != 0.0:      # it touched at the last step
+                                ge[k] = 0.25 * dt * wall_power_call(
+                                    overlap, nx, ny, nz, r, bs[b, 3], bs[b, 4], bs[b, 5],
+                                    bs[b, 6], bs[b, 7], bs[b, 8], wvel[w, 0], wvel[w, 1],
+                                    wvel[w, 2], wk[c, 0], wk[c, 1], wk[c, 2], wk[c, 3], wfric[w],
+                                    dp_mode, dt)
                             continue
                         if overlap > mof * r:
                             return changes, 0.0, ERR_OVERLAP, b, -1 - w   # walls: -1 - index
                         typ[k] = 1
                         a = r - 0.5 * overlap
+                        buf[F_IM * KS + k] = bs[b, BS_MIM] + (1.0 / wmass[w] if wmass[w] > 0.0
+                                                              else 0.0)
+                        buf[F_IR * KS + k] = a * a * bs[b, BS_MII]
                         buf[F_NX * KS + k] = nx
                         buf[F_NY * KS + k] = ny
                         buf[F_NZ * KS + k] = nz
@@ -1260,6 +1368,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                     for k in range(nw_):
                         if typ[k] == 1 and buf[O_FLAG * KS + k] != 0.0:
                             law_fallback(k, buf, 0, 0.0, 0.0, False, dp_mode, dt)
+                    du_batch(nw_, buf, True, dt)
                     for k in range(nw_):
                         c = c0 + k
                         b = wc_ball[c]
@@ -1277,6 +1386,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                             wb = 0.0
                             ww = 0.0
                         if typ[k] == 0:
+                            wd += ge[k]
                             wshear[b, w, 0] = 0.0
                             wshear[b, w, 1] = 0.0
                             wshear[b, w, 2] = 0.0
@@ -1288,6 +1398,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                         wshear[b, w, 0] = buf[O_SX * KS + k]
                         wshear[b, w, 1] = buf[O_SY * KS + k]
                         wshear[b, w, 2] = buf[O_SZ * KS + k]
+                        was = wout[c, 3]               # 0: its first step (forces.py)
                         gx = buf[O_FX * KS + k]
                         gy = buf[O_FY * KS + k]
                         gz = buf[O_FZ * KS + k]
@@ -1304,7 +1415,10 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                         acc[b, 5] -= a * buf[O_CZ * KS + k]
                         if final:
                             acc[b, 6] += math.sqrt(gx * gx + gy * gy + gz * gz)
-                        wd += buf[O_DASH * KS + k]
+                        e_dash = buf[O_DASH * KS + k]
+                        wd += e_dash - buf[O_DU * KS + k]
+                        if was == 0.0:
+                            wd -= 0.25 * e_dash
                         wsl += buf[O_SLIP * KS + k]
                         wb += buf[O_BOND * KS + k]
                         if wmass[w] <= 0.0:            # a driven wall does work on the balls
@@ -1431,7 +1545,7 @@ def _finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel
     ps = 0.0
     pb = 0.0
     for blk in range(pe.shape[0]):
-        pd += pe[blk, 0]
+        pd += pe[blk, 0] + pe[blk, 3]
         ps += pe[blk, 1]
         pb += pe[blk, 2]
     t = np.zeros(7)
@@ -1515,6 +1629,45 @@ def strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout, wc_ball
     return total + loc
 
 
+@njit(cache=True)
+def contacts_dashpot_power(pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp,
+                           fric, dp_mode, tenf, shearf, shear_limited, wout, wc_ball, bw_w, wk,
+                           wkind, wpoint, wdir, wradius, wextent, wvel, wfric, walls, dt):
+    """The dashpot power of the pairs in contact (alist) and, with ``walls``, of the wall
+    contacts of the last step (wout[:, 3] != 0), at the packed state: a call's opening and
+    closing quarters of the dashpot work (forces.py)."""
+    total = 0.0
+    nb = bs.shape[0]
+    for blk in range(nseg.shape[0]):
+        s0 = iptr[blk * BALL_BLOCK]
+        for q in range(nseg[blk, 0]):
+            p = alist[s0 + q]
+            i = pair_i[p]
+            j = pair_j[p]
+            total += pair_dashpot_power(
+                bs[j, 0] - bs[i, 0], bs[j, 1] - bs[i, 1], bs[j, 2] - bs[i, 2], bs[i, BS_R],
+                bs[j, BS_R], bs[i, BS_M], bs[j, BS_M], bs[i, 3], bs[i, 4], bs[i, 5], bs[i, 6],
+                bs[i, 7], bs[i, 8], bs[j, 3], bs[j, 4], bs[j, 5], bs[j, 6], bs[j, 7], bs[j, 8],
+                pair_shear[p, 0], pair_shear[p, 1], pair_shear[p, 2], pair_bonded[p], lp, fric,
+                dp_mode, tenf, shearf, shear_limited, dt)
+    if walls:
+        for c in range(wc_ball.shape[0]):
+            if wout[c, 3] == 0.0:
+                continue
+            b = wc_ball[c]
+            w = bw_w[c]
+            r = bs[b, BS_R]
+            overlap, nx, ny, nz = wall_contact(
+                wkind[w], wpoint[w, 0], wpoint[w, 1], wpoint[w, 2], wdir[w, 0], wdir[w, 1],
+                wdir[w, 2], wradius[w], wextent[w, 0], wextent[w, 1], bs[b, 0], bs[b, 1],
+                bs[b, 2], r)
+            total += wall_dashpot_power(overlap, nx, ny, nz, r, bs[b, 3], bs[b, 4], bs[b, 5],
+                                        bs[b, 6], bs[b, 7], bs[b, 8], wvel[w, 0], wvel[w, 1],
+                                        wvel[w, 2], wk[c, 0], wk[c, 1], wk[c, 2], wk[c, 3],
+                                        wfric[w], dp_mode, dt)
+    return total
+
+
 # ---------------------------------------------------------------- the cycles
 @njit(cache=True, nogil=True)
 def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed, body, offset,
@@ -1529,20 +1682,25 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
     npair = pair_i.shape[0]
     nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK
     acc[:] = 0.0                     # per ball: fx fy fz tx ty tz |F| (one cache line)
-    pe = np.zeros((nbb, 3))
+    pe = np.zeros((nbb, 4))
     be = np.zeros((nbb, 7))
     pack_balls(pos, vel, angvel, radius, mass, inv, fixed, body, bs)
     xlist = np.zeros(0, np.int64)
     xbuf = np.zeros((0, NX))
     wout = np.zeros((bw_w.shape[0], 4))
     d2now = block_displacements(bs, pos_ref, bdisp)   # (balls may have been moved since)
+    if nl[2]:
+        classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr, alist,
+                 ilist, flist, fgap, bdisp, nseg)
+        nl[2] = 0
+    # the call opens its contacts (the walls': at their first step, as wout is 0)
+    energy[2] -= 0.25 * dt * contacts_dashpot_power(
+        pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp, fric, dp_mode, tenf,
+        shearf, shear_limited, wout, wc_ball, bw_w, wk, wkind, wpoint, wdir, wradius, wextent,
+        wvel, wfric, False, dt)
     done = 0
     need = NEED_NONE
     for s in range(n):
-        if nl[2]:
-            classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr, alist,
-                     ilist, flist, fgap, bdisp, nseg)
-            nl[2] = 0
         final = s == n - 1
         changes, d2max, ecode, e1, e2 = range_step(
             0, nb, nb, final, d2now, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
@@ -1571,6 +1729,10 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
         if need != NEED_NONE:
             break
     if done > 0:
+        energy[2] += 0.25 * dt * contacts_dashpot_power(      # ... and closes them
+            pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp, fric, dp_mode,
+            tenf, shearf, shear_limited, wout, wc_ball, bw_w, wk, wkind, wpoint, wdir, wradius,
+            wextent, wvel, wfric, True, dt)
         energy[1] = strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout,
                                   wc_ball, bw_w, wk, wshear)
     unpack_balls(bs, pos, vel, angvel)
@@ -1866,7 +2028,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     xerr = np.full(nt, -1, np.int64)
     ctl = np.zeros(ctl_size(nt), np.int64)
     acc[:] = 0.0
-    pe = np.zeros((nbb, 3))
+    pe = np.zeros((nbb, 4))
     be = np.zeros((nbb, 7))
     pack_balls(pos, vel, angvel, radius, mass, inv, fixed, body, bs)
     wout = np.zeros((bw_w.shape[0], 4))
@@ -1878,6 +2040,14 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     tcyc = np.zeros((max(1, rebalance_every), nt), np.int64)   # time of each range
     tstep = np.zeros(max(1, rebalance_every), np.int64)        # time of each cycle
     every = rebalance_every if nt > 1 else 0
+    if nl[2]:
+        classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr, alist,
+                 ilist, flist, fgap, bdisp, nseg)
+        nl[2] = 0
+    energy[2] -= 0.25 * dt * contacts_dashpot_power(      # (as advance_serial)
+        pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp, fric, dp_mode, tenf,
+        shearf, shear_limited, wout, wc_ball, bw_w, wk, wkind, wpoint, wdir, wradius, wextent,
+        wvel, wfric, False, dt)
     xlist0 = np.zeros(0, np.int64)                 # (serial cycles: no cross pairs)
     xbuf0 = np.zeros((0, NX))
     # the schedule, carried from call to call in sched (see PROBE_SERIAL):
@@ -2017,6 +2187,10 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     sched[5] = backoff
     sched[6] = probe
     if done > 0:
+        energy[2] += 0.25 * dt * contacts_dashpot_power(
+            pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp, fric, dp_mode,
+            tenf, shearf, shear_limited, wout, wc_ball, bw_w, wk, wkind, wpoint, wdir, wradius,
+            wextent, wvel, wfric, True, dt)
         energy[1] = strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout,
                                   wc_ball, bw_w, wk, wshear)
     unpack_balls(bs, pos, vel, angvel)

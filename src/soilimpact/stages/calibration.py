@@ -109,6 +109,7 @@ def compression_test(column_path, sigma3_Pa, cal, dem_si, progress_s=None, speed
     sim = Simulation(m, params, gravity_m_s2=(0.0, 0.0, 0.0),
                      local_damping=float(cal["local_damping"]),
                      timestep_safety=dem_si["timestep_safety"], skin_m=dem_si["verlet_skin_m"],
+                     steps_per_contact=dem_si["steps_per_contact"],
                      max_overlap_fraction=dem_si["max_overlap_fraction"])
     floor = [w for w in range(m.n_walls) if m.wactive[w] and m.wkind[w] == 0
              and m.wdir[w, 2] > 0.5]

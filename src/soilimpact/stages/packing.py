@@ -44,6 +44,9 @@ CLOUD_POROSITY = 0.70   # porosity of the loose cloud a layer starts from (RSA j
 PLATEN_LIFT_M_S = 0.01   # the platen lifts off slowly so the layer is not thrown up
 GEN_EMOD_FACTOR = 0.1    # generation stage contact: E*/10 and ks = kn (see module doc)
 GEN_KS_OVER_KN = 1.0
+# ... and no contact-duration bound on its step (1 step per t_c leaves the stability bound):
+# it shapes the path to the packing, not the material, and t_c / 20 would make it 1.5-3x smaller
+GEN_STEPS_PER_CONTACT = 1.0
 PLATEN_APPROACH = 10.0   # the platen sweeps the cloud down this many times faster ...
 APPROACH_POROSITY = 0.5  # ... to the height of a loose pile of the layer
 PLATEN_HOLD_CHECKS = 10  # the pressure limit must hold this many checks (100 cycles apart)
@@ -269,6 +272,7 @@ def make_column(cfg_si, checkpoint_path=None):
     settle_every = 1000                # settling checks aratio every this many cycles
     common = dict(gravity_m_s2=(0, 0, -st["gravity_m_s2"]), local_damping=st["local_damping"],
                   timestep_safety=dem["timestep_safety"], skin_m=dem["verlet_skin_m"],
+                  steps_per_contact=GEN_STEPS_PER_CONTACT,
                   max_overlap_fraction=3.0)            # generation clouds overlap by design
     mould = 1                          # wall 0 is the floor, wall 1 the mould
 
@@ -367,6 +371,7 @@ def make_column(cfg_si, checkpoint_path=None):
         prog.update(pre_ratio=pre_ratio, pre_steps=pre_steps, stage="settle",
                     stage_start=model.step)
         sim.params = params
+        sim.steps_per_contact = float(dem["steps_per_contact"])
         sim.update_timestep()
         sim.max_overlap_fraction = dem["max_overlap_fraction"]
         save()

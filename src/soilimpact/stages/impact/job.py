@@ -88,6 +88,7 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
     if resume is None:
         sim = Simulation(model, ContactParams.from_config(mat), gravity_m_s2=(0.0, 0.0, 0.0),
                          local_damping=0.0, timestep_safety=dem_si["timestep_safety"],
+                         steps_per_contact=dem_si["steps_per_contact"],
                          skin_m=dem_si["verlet_skin_m"],
                          max_overlap_fraction=dem_si["max_overlap_fraction"])
         if imp.shape == "clump":
