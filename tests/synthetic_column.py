@@ -62,8 +62,16 @@ def lattice_column(path=None, radius_m=1e-3, column_radius_m=5e-3, n_layers=8,
                           for k in range(n_layers)])
     height = 2 * r * n_layers
     mass_col = bulk_density_kg_m3 * math.pi * column_radius_m ** 2 * height
+    return _mould_column(path, pos, r, column_radius_m, height, mass_col, material, 0,
+                         bulk_density_kg_m3, "synthetic lattice")
+
+
+def _mould_column(path, pos, r, column_radius_m, height_m, mass_kg, material, seed,
+                  bulk_density_kg_m3, source):
+    """Balls of radius r at pos in a floor and mould, their grain density giving the column
+    mass mass_kg; the Simulation of the material's law, finished as a column file."""
     radii = np.full(len(pos), r)
-    grain = mass_col / np.sum(4 / 3 * np.pi * radii ** 3)
+    grain = mass_kg / np.sum(4 / 3 * np.pi * radii ** 3)
     model = Model()
     model.add_plane((0, 0, 0), (0, 0, 1))
     model.add_cylinder((0, 0, 0), (0, 0, 1), column_radius_m, (-1.0, 1.0))
@@ -71,10 +79,10 @@ def lattice_column(path=None, radius_m=1e-3, column_radius_m=5e-3, n_layers=8,
     mat = dict(MATERIAL if material is None else material)
     sim = Simulation(model, ContactParams.from_config(_si(mat)), timestep_safety=0.8,
                      skin_m=2e-4)
-    cfg = {"seed": 0, "material": mat, "dem": DEM,
-           "column": {"length_mm": height * 1e3, "radius_mm": column_radius_m * 1e3,
+    cfg = {"seed": int(seed), "material": mat, "dem": DEM,
+           "column": {"length_mm": height_m * 1e3, "radius_mm": column_radius_m * 1e3,
                       "n_balls": int(len(pos)), "bulk_density_kg_m3": bulk_density_kg_m3,
-                      "source": "synthetic lattice"}}
+                      "source": source}}
     return _finish(model, sim, path, cfg, bulk_density_kg_m3)
 
 
@@ -96,21 +104,9 @@ def gas_column(path=None, radius_m=1e-3, column_radius_m=5e-3, height_m=0.02,
             pos.append(p)
     pos = np.array(pos)
     top = float((pos[:, 2] + r).max())
-    radii = np.full(n, r)
-    grain = bulk_density_kg_m3 * math.pi * column_radius_m ** 2 * top / np.sum(
-        4 / 3 * np.pi * radii ** 3)
-    model = Model()
-    model.add_plane((0, 0, 0), (0, 0, 1))
-    model.add_cylinder((0, 0, 0), (0, 0, 1), column_radius_m, (-1.0, 1.0))
-    model.add_balls(pos, radii, density_kg_m3=grain)
-    mat = dict(MATERIAL if material is None else material)
-    sim = Simulation(model, ContactParams.from_config(_si(mat)), timestep_safety=0.8,
-                     skin_m=2e-4)
-    cfg = {"seed": int(seed), "material": mat, "dem": DEM,
-           "column": {"length_mm": top * 1e3, "radius_mm": column_radius_m * 1e3,
-                      "n_balls": int(n), "bulk_density_kg_m3": bulk_density_kg_m3,
-                      "source": "synthetic gas"}}
-    return _finish(model, sim, path, cfg, bulk_density_kg_m3)
+    mass_col = bulk_density_kg_m3 * math.pi * column_radius_m ** 2 * top
+    return _mould_column(path, pos, r, column_radius_m, top, mass_col, material, seed,
+                         bulk_density_kg_m3, "synthetic gas")
 
 
 def settled_column(path=None, n_balls=505, column_radius_m=6e-3, r_min_m=0.95e-3,

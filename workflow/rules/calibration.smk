@@ -27,6 +27,7 @@ rule compression_test:
         dem=config["dem"],
     log:
         out("logs/calibration/s{s3}Pa_{rate}.log"),
+    priority: int(COMPRESSION_TEST_MINUTES)
     threads: 1
     resources:
         # measured: ~0.2 GB; confined, ~1M cycles of the 5225-ball column at 0.05 m/s to

@@ -48,3 +48,15 @@ INVERSE = [n for n, v in VARIANTS.items() if v["kind"] == "inverse"]
 def _variant_table_params(names):
     return {n: {k: VARIANTS[n][k] for k in VARIANTS[n] if k != "config"}
             | {"runs": CANONICAL[n]} for n in names}
+
+
+# ---- scheduling: the longest jobs first (Snakemake's priority), so that after the packing
+# the last core is not left waiting on one long impact. Estimated minutes on one core at
+# paper scale: an impact of a column without strength lasts ~ L0 / v0 (the sweep), and
+# the compression tests about as long as a 2 m/s impact (docs/results/README.md).
+IMPACT_MINUTES_AT_1_M_S = 30.0
+COMPRESSION_TEST_MINUTES = 13.0
+
+
+def impact_priority(wildcards):
+    return int(round(IMPACT_MINUTES_AT_1_M_S / float(wildcards.v)))

@@ -36,12 +36,12 @@ rule impact:
         checkpoint=out("impact/v{v}/run.ckpt.h5"),
     log:
         out("logs/impact/v{v}.log"),
+    priority: impact_priority
     threads: 1
     resources:
-        # measured: ~0.2 GB and 1.6-2.2 min per velocity for the 5225-ball column and the
-        # 4326-pebble impactor run to max_time_s on one core, two jobs on 2 idle cores
-        # (README "Performance"; 4-10 min on loaded cores); ci (464 balls, 600 pebbles):
-        # 0.26 GB peak RSS, ~1-2 min.
+        # measured: ~0.2 GB; 5 - 30 min per velocity on one core (~ 1 / v0) for the
+        # 5225-ball column and the 4326-pebble impactor run to zero velocity and the residual
+        # state (docs/results/README.md); ci (464 balls, 600 pebbles): 0.26 GB, ~1-2 min.
         # Scaled with the bodies (balls + pebbles); a retried job (SLURM: cancelled,
         # preempted, out of time) gets `attempt` times as much and resumes its checkpoint.
         mem_mb=lambda wc, attempt: (500 + (config["column"]["n_balls"]
