@@ -7,13 +7,20 @@ import os
 from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 
+
 configfile: "config/config.yaml"
+
 
 report: "workflow/report/workflow.rst"
 
+
 try:
-    from soilimpact.stages.config import (ConfigError, check_consistency, numbers_from_command_line,
-                                   validate_schema)
+    from soilimpact.stages.config import (
+        ConfigError,
+        check_consistency,
+        numbers_from_command_line,
+        validate_schema,
+    )
 except ImportError as err:
     raise WorkflowError(
         f"the soilimpact package is not importable ({err}); install it with "
@@ -28,16 +35,19 @@ CONFIG_SCHEMA = "workflow/schemas/config.schema.yaml"
 try:
     # `--config` gives list and mapping elements as text ("velocities_m_s=[1,2,6]" -> '1'):
     # numbers again where the schema wants one, for what the command line gave only
-    numbers_from_command_line(config, workflow.config_settings.config,
-                              os.path.join(workflow.basedir, CONFIG_SCHEMA))
+    numbers_from_command_line(
+        config, workflow.config_settings.config, os.path.join(workflow.basedir, CONFIG_SCHEMA)
+    )
     validate_schema(config, os.path.join(workflow.basedir, CONFIG_SCHEMA))
     validate(config, CONFIG_SCHEMA)
     check_consistency(config)
 except ConfigError as err:
     raise WorkflowError(f"configuration error, nothing was run:\n{err}")
 
+
 wildcard_constraints:
     v=r"\d+(\.\d+)?",
+
 
 include: "workflow/rules/common.smk"
 include: "workflow/rules/theory.smk"

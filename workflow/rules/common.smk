@@ -34,8 +34,9 @@ def variant_column(name):
 
 def variant_metrics(name, v):
     """metrics.json of velocity v (`{:g}` name) of a variant (or STUDY), after aliasing."""
-    return out(variant_dir(STUDY if name == STUDY else CANONICAL[name])
-               + f"impact/v{v}/metrics.json")
+    return out(
+        variant_dir(STUDY if name == STUDY else CANONICAL[name]) + f"impact/v{v}/metrics.json"
+    )
 
 
 REPLICATES = [STUDY] + [f"rep{r}" for r in range(1, config["replicates"])]
@@ -46,8 +47,10 @@ INVERSE = [n for n, v in VARIANTS.items() if v["kind"] == "inverse"]
 
 
 def _variant_table_params(names):
-    return {n: {k: VARIANTS[n][k] for k in VARIANTS[n] if k != "config"}
-            | {"runs": CANONICAL[n]} for n in names}
+    return {
+        n: {k: VARIANTS[n][k] for k in VARIANTS[n] if k != "config"} | {"runs": CANONICAL[n]}
+        for n in names
+    }
 
 
 # ---- scheduling: the longest jobs first (Snakemake's priority), so that after the packing

@@ -17,14 +17,25 @@ FIG_THEORY = out("theory/table1.csv")
 NOMINAL_DIAMETER_MM = sum(nominal_radii_mm(config["column"]))
 
 FIGURES_TARGETS = [
-    out("figures/fig4_shapes.png"), out("figures/fig4_shapes.pdf"),
-    out("figures/fig5_axial.png"), out("figures/fig5_axial.pdf"), out("figures/fig5_axial.md"),
-    out("figures/fig6_lateral.png"), out("figures/fig6_lateral.pdf"), out("figures/fig6_lateral.md"),
-    out("figures/speed_penetration.png"), out("figures/speed_penetration.pdf"),
-    out("tables/strengthless_fit.csv"), out("tables/strengthless_fit.md"),
+    out("figures/fig4_shapes.png"),
+    out("figures/fig4_shapes.pdf"),
+    out("figures/fig5_axial.png"),
+    out("figures/fig5_axial.pdf"),
+    out("figures/fig5_axial.md"),
+    out("figures/fig6_lateral.png"),
+    out("figures/fig6_lateral.pdf"),
+    out("figures/fig6_lateral.md"),
+    out("figures/speed_penetration.png"),
+    out("figures/speed_penetration.pdf"),
+    out("tables/strengthless_fit.csv"),
+    out("tables/strengthless_fit.md"),
     *expand(out("figures/animation_v{v}.gif"), v=VELS),
-    out("tables/comparison.csv"), out("tables/comparison.md"), out("tables/comparison.html"),
-    out("tables/claims.csv"), out("tables/claims.md"), out("tables/claims.html"),
+    out("tables/comparison.csv"),
+    out("tables/comparison.md"),
+    out("tables/comparison.html"),
+    out("tables/claims.csv"),
+    out("tables/claims.md"),
+    out("tables/claims.html"),
     out("provenance.txt"),
 ]
 
@@ -34,9 +45,13 @@ rule fig4:
         metrics=FIG_METRICS,
         runs=FIG_RUNS,
     output:
-        png=report(out("figures/fig4_shapes.png"), caption="../report/fig4.rst",
-                   category="Figures", subcategory="DEM against theory",
-                   labels={"figure": "Fig. 4", "content": "deformed columns (DEM)"}),
+        png=report(
+            out("figures/fig4_shapes.png"),
+            caption="../report/fig4.rst",
+            category="Figures",
+            subcategory="DEM against theory",
+            labels={"figure": "Fig. 4", "content": "deformed columns (DEM)"},
+        ),
         pdf=out("figures/fig4_shapes.pdf"),
     log:
         out("logs/fig4.log"),
@@ -57,19 +72,22 @@ rule fig5:
         calibration=CAL_JSON,
         theory=FIG_THEORY,
     output:
-        png=report(out("figures/fig5_axial.png"), caption="../report/fig5.rst",
-                   category="Figures", subcategory="DEM against theory",
-                   labels={"figure": "Fig. 5", "content": "axial strain vs v0"}),
+        png=report(
+            out("figures/fig5_axial.png"),
+            caption="../report/fig5.rst",
+            category="Figures",
+            subcategory="DEM against theory",
+            labels={"figure": "Fig. 5", "content": "axial strain vs v0"},
+        ),
         pdf=out("figures/fig5_axial.pdf"),
         # the caption's table: every DEM value drawn, and why an undefined one is not
-        md=report(out("figures/fig5_axial.md"), caption="../report/fig5.rst",
-                  category="Figures", subcategory="DEM against theory",
-                  labels={"figure": "Fig. 5", "content": "values and missing ones"}),
-    params:
-        paper=PAPER_PARAMS,
-        si=SI_PARAMS,
-        v_max_m_s=THEORY["curve_v_max_m_s"],
-        length_mm=config["column"]["length_mm"],
+        md=report(
+            out("figures/fig5_axial.md"),
+            caption="../report/fig5.rst",
+            category="Figures",
+            subcategory="DEM against theory",
+            labels={"figure": "Fig. 5", "content": "values and missing ones"},
+        ),
     log:
         out("logs/fig5.log"),
     threads: 1
@@ -77,6 +95,11 @@ rule fig5:
         # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        v_max_m_s=THEORY["curve_v_max_m_s"],
+        length_mm=config["column"]["length_mm"],
     script:
         "../scripts/fig5.py"
 
@@ -87,17 +110,21 @@ rule fig6:
         calibration=CAL_JSON,
         theory=FIG_THEORY,
     output:
-        png=report(out("figures/fig6_lateral.png"), caption="../report/fig6.rst",
-                   category="Figures", subcategory="DEM against theory",
-                   labels={"figure": "Fig. 6", "content": "end diameter ratio vs v0"}),
+        png=report(
+            out("figures/fig6_lateral.png"),
+            caption="../report/fig6.rst",
+            category="Figures",
+            subcategory="DEM against theory",
+            labels={"figure": "Fig. 6", "content": "end diameter ratio vs v0"},
+        ),
         pdf=out("figures/fig6_lateral.pdf"),
-        md=report(out("figures/fig6_lateral.md"), caption="../report/fig6.rst",
-                  category="Figures", subcategory="DEM against theory",
-                  labels={"figure": "Fig. 6", "content": "values and missing ones"}),
-    params:
-        paper=PAPER_PARAMS,
-        si=SI_PARAMS,
-        v_max_m_s=THEORY["curve_v_max_m_s"],
+        md=report(
+            out("figures/fig6_lateral.md"),
+            caption="../report/fig6.rst",
+            category="Figures",
+            subcategory="DEM against theory",
+            labels={"figure": "Fig. 6", "content": "values and missing ones"},
+        ),
     log:
         out("logs/fig6.log"),
     threads: 1
@@ -105,6 +132,10 @@ rule fig6:
         # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        v_max_m_s=THEORY["curve_v_max_m_s"],
     script:
         "../scripts/fig6.py"
 
@@ -113,18 +144,22 @@ rule speed_penetration:
     input:
         metrics=FIG_METRICS,
     output:
-        png=report(out("figures/speed_penetration.png"), caption="../report/speed_penetration.rst",
-                   category="Figures", subcategory="DEM against theory",
-                   labels={"figure": "speed against penetration", "content": "v/v0 vs x/L0"}),
+        png=report(
+            out("figures/speed_penetration.png"),
+            caption="../report/speed_penetration.rst",
+            category="Figures",
+            subcategory="DEM against theory",
+            labels={"figure": "speed against penetration", "content": "v/v0 vs x/L0"},
+        ),
         pdf=out("figures/speed_penetration.pdf"),
-        csv=report(out("tables/strengthless_fit.csv"), caption="../report/speed_penetration.rst",
-                   category="Tables", subcategory="DEM against theory",
-                   labels={"table": "strengthless fit", "format": "CSV"}),
+        csv=report(
+            out("tables/strengthless_fit.csv"),
+            caption="../report/speed_penetration.rst",
+            category="Tables",
+            subcategory="DEM against theory",
+            labels={"table": "strengthless fit", "format": "CSV"},
+        ),
         md=out("tables/strengthless_fit.md"),
-    params:
-        impactor_mass_kg=config["impact"]["impactor_mass_kg"],
-        bulk_density_kg_m3=config["column"]["bulk_density_kg_m3"],
-        column_radius_m=config["column"]["radius_mm"] * 1e-3,
     log:
         out("logs/speed_penetration.log"),
     threads: 1
@@ -132,6 +167,10 @@ rule speed_penetration:
         # reads metrics only (no particles): like fig5, well under 0.2 GB, seconds
         mem_mb=1000,
         runtime=5,
+    params:
+        impactor_mass_kg=config["impact"]["impactor_mass_kg"],
+        bulk_density_kg_m3=config["column"]["bulk_density_kg_m3"],
+        column_radius_m=config["column"]["radius_mm"] * 1e-3,
     script:
         "../scripts/speed_penetration.py"
 
@@ -141,13 +180,17 @@ rule animation:
         run=out("impact/v{v}/run.h5"),
         metrics=out("impact/v{v}/metrics.json"),
     output:
-        gif=report(out("figures/animation_v{v}.gif"), caption="../report/animation.rst",
-                   category="Figures", subcategory="Animations",
-                   labels={"figure": "animation", "v0 (m/s)": "{v}"}),
-    wildcard_constraints:
-        v=r"\d+(\.\d+)?",
+        gif=report(
+            out("figures/animation_v{v}.gif"),
+            caption="../report/animation.rst",
+            category="Figures",
+            subcategory="Animations",
+            labels={"figure": "animation", "v0 (m/s)": "{v}"},
+        ),
     log:
         out("logs/animation/v{v}.log"),
+    wildcard_constraints:
+        v=r"\d+(\.\d+)?",
     threads: 1
     resources:
         # the column balls' frames in memory (F <= 100 frames x n balls x 2 arrays of 3
@@ -165,17 +208,21 @@ rule comparison:
         calibration=CAL_JSON,
         theory=FIG_THEORY,
     output:
-        csv=report(out("tables/comparison.csv"), caption="../report/comparison_csv.rst",
-                   category="Tables", subcategory="DEM against theory",
-                   labels={"table": "comparison", "format": "CSV"}),
+        csv=report(
+            out("tables/comparison.csv"),
+            caption="../report/comparison_csv.rst",
+            category="Tables",
+            subcategory="DEM against theory",
+            labels={"table": "comparison", "format": "CSV"},
+        ),
         md=out("tables/comparison.md"),
-        html=report(out("tables/comparison.html"), caption="../report/comparison.rst",
-                    category="Tables", subcategory="DEM against theory",
-                    labels={"table": "comparison", "format": "HTML"}),
-    params:
-        paper=PAPER_PARAMS,
-        si=SI_PARAMS,
-        length_mm=config["column"]["length_mm"],
+        html=report(
+            out("tables/comparison.html"),
+            caption="../report/comparison.rst",
+            category="Tables",
+            subcategory="DEM against theory",
+            labels={"table": "comparison", "format": "HTML"},
+        ),
     log:
         out("logs/comparison.log"),
     threads: 1
@@ -183,6 +230,10 @@ rule comparison:
         # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        length_mm=config["column"]["length_mm"],
     script:
         "../scripts/comparison.py"
 
@@ -192,18 +243,21 @@ rule claims:
         metrics=FIG_METRICS,
         theory=FIG_THEORY,
     output:
-        csv=report(out("tables/claims.csv"), caption="../report/claims_csv.rst",
-                   category="Tables", subcategory="DEM against theory",
-                   labels={"table": "claims", "format": "CSV"}),
+        csv=report(
+            out("tables/claims.csv"),
+            caption="../report/claims_csv.rst",
+            category="Tables",
+            subcategory="DEM against theory",
+            labels={"table": "claims", "format": "CSV"},
+        ),
         md=out("tables/claims.md"),
-        html=report(out("tables/claims.html"), caption="../report/claims.rst",
-                    category="Tables", subcategory="DEM against theory",
-                    labels={"table": "claims", "format": "HTML"}),
-    params:
-        paper=PAPER_PARAMS,
-        si=SI_PARAMS,
-        length_mm=config["column"]["length_mm"],
-        nominal_diameter_mm=NOMINAL_DIAMETER_MM,
+        html=report(
+            out("tables/claims.html"),
+            caption="../report/claims.rst",
+            category="Tables",
+            subcategory="DEM against theory",
+            labels={"table": "claims", "format": "HTML"},
+        ),
     log:
         out("logs/claims.log"),
     threads: 1
@@ -211,6 +265,11 @@ rule claims:
         # measured (ci): <= 0.13 GB peak RSS, seconds; reads metrics only (no particles)
         mem_mb=1000,
         runtime=5,
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        length_mm=config["column"]["length_mm"],
+        nominal_diameter_mm=NOMINAL_DIAMETER_MM,
     script:
         "../scripts/claims.py"
 
@@ -220,11 +279,12 @@ rule provenance:
         # beside the Snakefile, whatever the working directory (-d)
         pins=os.path.join(workflow.basedir, "environment.txt"),
     output:
-        txt=report(out("provenance.txt"), caption="../report/provenance.rst",
-                   category="Provenance", labels={"content": "versions and configuration"}),
-    params:
-        # the whole validated config: any change rewrites the provenance
-        config=config,
+        txt=report(
+            out("provenance.txt"),
+            caption="../report/provenance.rst",
+            category="Provenance",
+            labels={"content": "versions and configuration"},
+        ),
     log:
         out("logs/provenance.log"),
     threads: 1
@@ -232,5 +292,8 @@ rule provenance:
         # measured (ci): 15 MB peak RSS, under a second; no particles
         mem_mb=500,
         runtime=5,
+    params:
+        # the whole validated config: any change rewrites the provenance
+        config=config,
     script:
         "../scripts/provenance.py"

@@ -13,8 +13,7 @@ IMPACT_PARAMS = impact_config(config)
 # Targets for later stages (figures, tables): all velocities of the config.
 IMPACT_METRICS = expand(out("impact/v{v}/metrics.json"), v=VELS)
 IMPACT_RUNS = expand(out("impact/v{v}/run.h5"), v=VELS)
-IMPACT_TARGETS = (IMPACT_METRICS + IMPACT_RUNS
-                  + expand(out("impact/v{v}/run.xdmf"), v=VELS))
+IMPACT_TARGETS = IMPACT_METRICS + IMPACT_RUNS + expand(out("impact/v{v}/run.xdmf"), v=VELS)
 
 
 rule impact:
@@ -24,18 +23,10 @@ rule impact:
         metrics=out("impact/v{v}/metrics.json"),
         run=out("impact/v{v}/run.h5"),
         xdmf=out("impact/v{v}/run.xdmf"),
-    wildcard_constraints:
-        v=r"\d+(\.\d+)?",
-    params:
-        v0_m_s=lambda wildcards: float(wildcards.v),
-        material=IMPACT_PARAMS["material"],
-        impact=IMPACT_PARAMS["impact"],
-        dem=IMPACT_PARAMS["dem"],
-        # not an output: it survives a killed job, and a job started again
-        # (--rerun-incomplete) resumes from it; deleted once the outputs are written
-        checkpoint=out("impact/v{v}/run.ckpt.h5"),
     log:
         out("logs/impact/v{v}.log"),
+    wildcard_constraints:
+        v=r"\d+(\.\d+)?",
     priority: impact_priority
     threads: 1
     resources:
@@ -44,8 +35,18 @@ rule impact:
         # state (docs/results/README.md); ci (464 balls, 600 pebbles): 0.26 GB, ~1-2 min.
         # Scaled with the bodies (balls + pebbles); a retried job (SLURM: cancelled,
         # preempted, out of time) gets `attempt` times as much and resumes its checkpoint.
-        mem_mb=lambda wc, attempt: (500 + (config["column"]["n_balls"]
-                                           + config["impact"]["impactor_n_pebbles"]) // 10) * attempt,
+        mem_mb=lambda wc, attempt: (
+            500 + (config["column"]["n_balls"] + config["impact"]["impactor_n_pebbles"]) // 10
+        )
+        * attempt,
         runtime=lambda wc, attempt: (10 + config["column"]["n_balls"] // 100) * attempt,
+    params:
+        v0_m_s=lambda wildcards: float(wildcards.v),
+        material=IMPACT_PARAMS["material"],
+        impact=IMPACT_PARAMS["impact"],
+        dem=IMPACT_PARAMS["dem"],
+        # not an output: it survives a killed job, and a job started again
+        # (--rerun-incomplete) resumes from it; deleted once the outputs are written
+        checkpoint=out("impact/v{v}/run.ckpt.h5"),
     script:
         "../scripts/impact.py"

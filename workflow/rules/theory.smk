@@ -15,14 +15,14 @@ THEORY_TARGETS = [
 
 rule theory_table:
     output:
-        csv=report(out("theory/table1.csv"), caption="../report/table1.rst",
-                   category="Tables", subcategory="Theory",
-                   labels={"table": "Table 1", "format": "CSV"}),
+        csv=report(
+            out("theory/table1.csv"),
+            caption="../report/table1.rst",
+            category="Tables",
+            subcategory="Theory",
+            labels={"table": "Table 1", "format": "CSV"},
+        ),
         md=out("theory/table1.md"),
-    params:
-        paper=PAPER_PARAMS,
-        si=SI_PARAMS,
-        velocities_m_s=config["velocities_m_s"],
     log:
         out("logs/theory_table.log"),
     threads: 1
@@ -30,21 +30,24 @@ rule theory_table:
         # measured: 34 MB peak RSS, under a second; closed forms, no particles
         mem_mb=500,
         runtime=5,
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        velocities_m_s=config["velocities_m_s"],
     script:
         "../scripts/theory_table.py"
 
 
 rule fig2:
     output:
-        png=report(out("figures/fig2_theory.png"), caption="../report/fig2.rst",
-                   category="Figures", subcategory="Theory",
-                   labels={"figure": "Fig. 2", "content": "Eqs. 12 and 17 vs v0"}),
+        png=report(
+            out("figures/fig2_theory.png"),
+            caption="../report/fig2.rst",
+            category="Figures",
+            subcategory="Theory",
+            labels={"figure": "Fig. 2", "content": "Eqs. 12 and 17 vs v0"},
+        ),
         pdf=out("figures/fig2_theory.pdf"),
-    params:
-        paper=PAPER_PARAMS,
-        si=SI_PARAMS,
-        velocities_m_s=config["velocities_m_s"],
-        v_max_m_s=THEORY["curve_v_max_m_s"],
     log:
         out("logs/fig2.log"),
     threads: 1
@@ -52,5 +55,10 @@ rule fig2:
         # measured: 0.13 GB peak RSS, seconds; closed forms, no particles
         mem_mb=1000,
         runtime=5,
+    params:
+        paper=PAPER_PARAMS,
+        si=SI_PARAMS,
+        velocities_m_s=config["velocities_m_s"],
+        v_max_m_s=THEORY["curve_v_max_m_s"],
     script:
         "../scripts/fig2.py"

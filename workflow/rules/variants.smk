@@ -5,6 +5,7 @@
 # `snakemake sensitivity` and `snakemake inverse` run the others. The variants and their
 # helpers (VARIANTS, CANONICAL, variant_metrics, ...) are defined in common.smk.
 
+
 wildcard_constraints:
     # only the names of this config's variants (never matches when there are none)
     variant="|".join(re.escape(n) for n in RUN_VARIANTS) or r"(?!x)x",
@@ -16,12 +17,12 @@ use rule packing as packing_variant with:
     output:
         h5=out("variants/{variant}/packing/column.h5"),
         qa=out("variants/{variant}/packing/qa.json"),
-    params:
-        cfg=lambda wc: packing_config(VARIANTS[wc.variant]["config"]),
-        checkpoint=out("variants/{variant}/packing/column.ckpt.h5"),
     log:
         out("logs/variants/{variant}/packing.log"),
     threads: 1
+    params:
+        cfg=lambda wc: packing_config(VARIANTS[wc.variant]["config"]),
+        checkpoint=out("variants/{variant}/packing/column.ckpt.h5"),
 
 
 use rule impact as impact_variant with:
@@ -31,6 +32,8 @@ use rule impact as impact_variant with:
         metrics=out("variants/{variant}/impact/v{v}/metrics.json"),
         run=out("variants/{variant}/impact/v{v}/run.h5"),
         xdmf=out("variants/{variant}/impact/v{v}/run.xdmf"),
+    log:
+        out("logs/variants/{variant}/impact/v{v}.log"),
     params:
         v0_m_s=lambda wildcards: float(wildcards.v),
         material=lambda wc: VARIANTS[wc.variant]["config"]["material"],
@@ -40,8 +43,6 @@ use rule impact as impact_variant with:
         # a sensitivity or sweep reading the contact model cannot represent (a blow-up)
         # is a result of that variant; a replicate's blow-up fails like the study's
         record_blowup=lambda wc: VARIANTS[wc.variant]["kind"] != "replicate",
-    log:
-        out("logs/variants/{variant}/impact/v{v}.log"),
 
 
 rule sensitivity_table:
@@ -51,15 +52,15 @@ rule sensitivity_table:
     output:
         csv=out("tables/sensitivity.csv"),
         md=out("tables/sensitivity.md"),
-    params:
-        variants=_variant_table_params(SENSITIVITY),
-        velocities=VELS,
     log:
         out("logs/sensitivity.log"),
     threads: 1
     resources:
         mem_mb=1000,
         runtime=5,
+    params:
+        variants=_variant_table_params(SENSITIVITY),
+        velocities=VELS,
     script:
         "../scripts/sensitivity.py"
 
@@ -73,15 +74,15 @@ rule inverse_table:
         md=out("tables/inverse_sweep.md"),
         png=out("figures/inverse_sweep.png"),
         pdf=out("figures/inverse_sweep.pdf"),
-    params:
-        variants=_variant_table_params(INVERSE),
-        velocities=VELS,
     log:
         out("logs/inverse.log"),
     threads: 1
     resources:
         mem_mb=1000,
         runtime=5,
+    params:
+        variants=_variant_table_params(INVERSE),
+        velocities=VELS,
     script:
         "../scripts/inverse.py"
 
