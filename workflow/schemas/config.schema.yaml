@@ -298,7 +298,7 @@ properties:
     type: object
     additionalProperties: false
     required: [sigma3_Pa, theory_sigma3_Pa, platen_speed_m_s, rate_check_speed_factor, rate_check_tolerance,
-               max_axial_strain, fit_strain_min, local_damping, servo_gain, servo_interval_steps,
+               max_axial_strain, fit_strain_min, local_damping, density_scaling, servo_gain, servo_interval_steps,
                record_interval_steps, max_consolidation_steps]
     properties:
       sigma3_Pa:
@@ -333,6 +333,9 @@ properties:
         type: number
         minimum: 0
         exclusiveMaximum: 1
+      density_scaling:
+        description: PFC density scaling in the tests (quasi-static, no gravity) - inertial masses and moments of inertia raised so that no ball's critical step is below the median ball's; the test's answer is checked by the rate check. true or false.
+        type: boolean
       servo_gain:
         description: PFC servo factor alpha of the confining wall, in (0, 1].
         type: number

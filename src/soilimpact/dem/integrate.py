@@ -146,6 +146,79 @@ def contact_duration(pair_i, pair_j, radius, mass, fixed, wmass, wactive, emod, 
 
 
 @njit(cache=True)
+def contact_stiffness_sums(pair_i, pair_j, pair_bonded, pos, radius, emod, ks_over_kn, fn_,
+                           fs_, kn_const, ks_const):
+    """Per ball, the sums over its touching (or bonded) pairs of kn fn_ + ks fs_ and of
+    ks fs_ r^2 (fn_, fs_: the dashpots' stiffness inflation): ``stiffness_timestep``'s k."""
+    n = pos.shape[0]
+    kt = np.zeros(n)
+    kr = np.zeros(n)
+    for p in range(pair_i.shape[0]):
+        i = pair_i[p]
+        j = pair_j[p]
+        d = math.sqrt((pos[j, 0] - pos[i, 0]) ** 2 + (pos[j, 1] - pos[i, 1]) ** 2
+                      + (pos[j, 2] - pos[i, 2]) ** 2)
+        if d > radius[i] + radius[j] and pair_bonded[p] == 0:
+            continue
+        kn, ks = ball_ball_stiffness(radius[i], radius[j], emod, ks_over_kn, kn_const, ks_const)
+        k = kn * fn_ + ks * fs_
+        kt[i] += k
+        kt[j] += k
+        kr[i] += ks * fs_ * radius[i] ** 2
+        kr[j] += ks * fs_ * radius[j] ** 2
+    return kt, kr
+
+
+@njit(cache=True)
+def ball_critical_steps(pair_i, pair_j, pair_bonded, pos, radius, mass, inertia, body, fixed,
+                        emod, ks_over_kn, beta_n, beta_s, kn_const=0.0, ks_const=0.0):
+    """Per ball, the critical steps sqrt(m / k) (translation) and sqrt(I / k_rot) (rotation)
+    of ``stiffness_timestep``, its contacts and one wall contact's worth counted the same
+    way; inf for fixed balls and pebbles (their clump's step is the clump's)."""
+    n = pos.shape[0]
+    fn_ = 1.0 / (math.sqrt(1.0 + beta_n * beta_n) - beta_n) ** 2
+    fs_ = 1.0 / (math.sqrt(1.0 + beta_s * beta_s) - beta_s) ** 2
+    kt, kr = contact_stiffness_sums(pair_i, pair_j, pair_bonded, pos, radius, emod, ks_over_kn,
+                                    fn_, fs_, kn_const, ks_const)
+    dt_t = np.full(n, np.inf)
+    dt_r = np.full(n, np.inf)
+    for i in range(n):
+        if body[i] >= 0 or fixed[i]:
+            continue
+        knw, ksw = ball_wall_stiffness(radius[i], emod, ks_over_kn, kn_const, ks_const)
+        dt_t[i] = math.sqrt(mass[i] / (kt[i] + knw * fn_ + ksw * fs_))
+        dt_r[i] = math.sqrt(inertia[i] / (kr[i] + ksw * fs_ * radius[i] ** 2))
+    return dt_t, dt_r
+
+
+def density_scaling(model, params, quantile=0.5):
+    """PFC's density scaling (``model mechanical timestep scale``) for a quasi-static stage:
+    inertial masses and moments of inertia raised so that no free ball's critical step
+    (``ball_critical_steps``, its current contacts) is below the ``quantile`` of the
+    balls' translational ones; none is lowered. The step then follows the bulk of the
+    balls instead of the smallest ones and the rotational bound that ks = 100 kn sets.
+    A stage's answer does not depend on its inertia as long as it stays quasi-static (a
+    rate check says so). The masses it changes are the model's (a copy for that stage);
+    gravity would act on the raised masses, so a stage under gravity cannot use it as is.
+
+    Returns (mass factors, inertia factors), per ball, >= 1."""
+    m, p = model, params
+    dt_t, dt_r = ball_critical_steps(m.pair_i, m.pair_j, m.pair_bonded, m.pos_m, m.radius_m,
+                                     m.mass_kg, m.inertia_kg_m2, m.body, m.fixed, p.emod_Pa,
+                                     p.ks_over_kn, p.dp_nratio, p.dp_sratio, p.kn_const_N_m,
+                                     p.ks_const_N_m)
+    free = np.isfinite(dt_t)
+    if not free.any():
+        return np.ones(m.n_balls), np.ones(m.n_balls)
+    target = float(np.quantile(dt_t[free], quantile))
+    fm = np.where(free, np.maximum(1.0, (target / np.where(free, dt_t, target)) ** 2), 1.0)
+    fi = np.where(free, np.maximum(1.0, (target / np.where(free, dt_r, target)) ** 2), 1.0)
+    m.mass_kg = m.mass_kg * fm
+    m.inertia_kg_m2 = m.inertia_kg_m2 * fi
+    return fm, fi
+
+
+@njit(cache=True)
 def stiffness_timestep(pair_i, pair_j, pair_bonded, pos, radius, mass, inertia, body, fixed,
                        bpos, bmass, binertia, wkind, wactive, emod, ks_over_kn, beta_n, beta_s,
                        kn_const=0.0, ks_const=0.0):
@@ -163,21 +236,8 @@ def stiffness_timestep(pair_i, pair_j, pair_bonded, pos, radius, mass, inertia, 
     n = pos.shape[0]
     fn_ = 1.0 / (math.sqrt(1.0 + beta_n * beta_n) - beta_n) ** 2
     fs_ = 1.0 / (math.sqrt(1.0 + beta_s * beta_s) - beta_s) ** 2
-    kt = np.zeros(n)
-    kr = np.zeros(n)
-    for p in range(pair_i.shape[0]):
-        i = pair_i[p]
-        j = pair_j[p]
-        d = math.sqrt((pos[j, 0] - pos[i, 0]) ** 2 + (pos[j, 1] - pos[i, 1]) ** 2
-                      + (pos[j, 2] - pos[i, 2]) ** 2)
-        if d > radius[i] + radius[j] and pair_bonded[p] == 0:
-            continue
-        kn, ks = ball_ball_stiffness(radius[i], radius[j], emod, ks_over_kn, kn_const, ks_const)
-        k = kn * fn_ + ks * fs_
-        kt[i] += k
-        kt[j] += k
-        kr[i] += ks * fs_ * radius[i] ** 2
-        kr[j] += ks * fs_ * radius[j] ** 2
+    kt, kr = contact_stiffness_sums(pair_i, pair_j, pair_bonded, pos, radius, emod, ks_over_kn,
+                                    fn_, fs_, kn_const, ks_const)
     nb = bmass.shape[0]
     bk = np.zeros(nb)
     br = np.zeros(nb)

@@ -28,7 +28,12 @@ contact area 2 pi R H (quasi-static: the dashpots carry nothing at rest).
 eps = (H0 - H)/H0 with H the platen height above the floor, H0 at the start of shearing.
 
 Quasi-static. Local damping (``local_damping``, as in PFC's lab tests) and the strain
-rate keep the inertial number I = eps_dot d sqrt(rho_s / p) small; it is reported.
+rate keep the inertial number I = eps_dot d sqrt(rho_s / p) small; it is reported. With
+``density_scaling`` (PFC's ``model mechanical timestep scale``) the balls' inertial masses
+and moments of inertia are raised so that no ball's critical step is below the median
+ball's (``dem.integrate.density_scaling``): the step is set by the bulk of the grains, not
+by the smallest and by the rotational bound of ks = 100 kn, about twice as long at paper
+scale. rho_s in I is then the scaled density; the rate check tests the scaled dynamics.
 
 Fit: ``soilimpact.analysis.fits`` (``fit_duncan_chang``, ``calibrate``): least squares of
 eps/q on eps; a test whose deviator never rises above zero, or whose fit gives a <= 0 or
@@ -51,6 +56,7 @@ from soilimpact.analysis import measure
 from soilimpact.analysis.fits import calibrate
 from soilimpact.dem import Simulation
 from soilimpact.dem.contact import ball_wall_stiffness
+from soilimpact.dem.integrate import density_scaling
 from soilimpact.dem.io import load_state
 from soilimpact.stages.atomic import atomic_write
 from soilimpact.stages.config import si
@@ -69,6 +75,9 @@ SERVO_INTEGRAL = 0.02
 CONSOLIDATION_CHECKS = 50
 #: records averaged to find where the deviator turns positive (the strain origin)
 ORIGIN_RECORDS = 5
+#: density scaling (calibration.density_scaling): no ball's critical step below this
+#: quantile of the balls' (dem.integrate.density_scaling)
+DENSITY_SCALING_QUANTILE = 0.5
 
 
 # ------------------------------------------------------------------------ measurement
@@ -106,6 +115,18 @@ def compression_test(column_path, sigma3_Pa, cal, dem_si, progress_s=None, speed
     sim0, meta, _ = load_state(column_path)
     m = sim0.model
     params = sim0.params
+    mass_kg = m.mass_kg.copy()                 # the grains' own masses (density scaling)
+    scaling = None
+    if cal["density_scaling"]:
+        fm, fi = density_scaling(m, params, DENSITY_SCALING_QUANTILE)
+        grains = (m.body < 0) & (m.fixed == 0)
+        scaling = {"quantile": DENSITY_SCALING_QUANTILE,
+                   "mass_factor_mean": float(fm[grains].mean()),
+                   "mass_factor_max": float(fm[grains].max()),
+                   "inertia_factor_mean": float(fi[grains].mean()),
+                   "inertia_factor_max": float(fi[grains].max()),
+                   "balls_scaled_fraction": float(np.mean((fm[grains] > 1.0)
+                                                          | (fi[grains] > 1.0)))}
     sim = Simulation(m, params, gravity_m_s2=(0.0, 0.0, 0.0),
                      local_damping=float(cal["local_damping"]),
                      timestep_safety=dem_si["timestep_safety"], skin_m=dem_si["verlet_skin_m"],
@@ -239,8 +260,9 @@ def compression_test(column_path, sigma3_Pa, cal, dem_si, progress_s=None, speed
              "n_bonds": raw["n_bonds"][o:]}
     load_steps = m.step - start
     d_mean = 2.0 * r_mean
-    rho_s = float(np.sum(m.mass_kg[m.body < 0]) / np.sum(4.0 / 3.0 * math.pi
-                                                       * m.radius_m[m.body < 0] ** 3))
+    grain_volume = np.sum(4.0 / 3.0 * math.pi * m.radius_m[m.body < 0] ** 3)
+    rho_s = float(np.sum(mass_kg[m.body < 0]) / grain_volume)
+    rho_inertial = float(np.sum(m.mass_kg[m.body < 0]) / grain_volume)   # (scaled)
     q = np.asarray(curve["deviator_Pa"])
     p_ref = sigma3_Pa if confined else max(float(np.max(q)) if q.size else 0.0, 1e-12)
     strain_rate = speed / h0
@@ -249,8 +271,10 @@ def compression_test(column_path, sigma3_Pa, cal, dem_si, progress_s=None, speed
         "curve": curve,
         "h0_m": h0, "r0_m": r_out0, "n_balls": int(np.sum(m.body < 0)),
         "strain_rate_per_s": strain_rate,
-        "inertial_number": strain_rate * d_mean * math.sqrt(rho_s / p_ref),
+        # of the dynamics the test ran (the inertial masses, density-scaled or not)
+        "inertial_number": strain_rate * d_mean * math.sqrt(rho_inertial / p_ref),
         "grain_density_kg_m3": rho_s,
+        "density_scaling": scaling,
         "dt_s": sim.dt_s, "consolidation_steps": int(consolidation_steps),
         "load_steps": int(load_steps), "platen_speed_m_s": speed,
         "platen_travel_before_origin_m": h_start - h0,
