@@ -1,7 +1,14 @@
 """PFC3D linear contact bond law (``linearcbond``) with viscous dashpots.
 
 One contact, no loops: every function here is a small pure njit function of scalars, so the
-law can be read (and tested) on its own and inlined into the force loops of ``forces.py``.
+law can be read (and tested) on its own and inlined into the force loops of ``forces.py``
+(the reference loop) and of the fast kernels (``batches.py``, ``sweep.py``).
+
+The law has two forms: ``linear_cbond`` (branches; any contact) and ``linear_unbonded``
+(selects, so that a loop over contacts vectorizes; an unbonded contact whose linear normal
+force is > 0, the fast kernels' batches), with the same operations on the same operands, so
+the same bits (tests/dem/test_contact_forms.py); likewise ``rotate_shear`` and
+``rotate_shear_select``, the shear history's rotation they share.
 
 Conventions (shared by ball-ball, ball-pebble and ball-wall contacts):
 - ``n`` is the unit normal pointing from piece 1 to piece 2; the overlap is positive when
@@ -61,23 +68,46 @@ def dashpot_coefficients(m_contact_kg, kn, ks, beta_n, beta_s, gamma_n=0.0):
 
 
 @njit(cache=True, inline="always")
-def rotate_shear(fsx, fsy, fsz, nx, ny, nz):
-    """Keep the stored shear force in the current tangent plane, magnitude preserved.
-
-    The contact plane turns with the pieces; projecting alone would shrink |Fs| by the
-    cosine of the turn each step, so the projection is rescaled (as LAMMPS and PFC do).
-    """
+def shear_projection(fsx, fsy, fsz, nx, ny, nz):
+    """The stored shear force projected on the current tangent plane, and its squared
+    magnitude before and after: (px, py, pz, old2, new2), the first half of
+    ``rotate_shear``."""
     fsn = fsx * nx + fsy * ny + fsz * nz
     px = fsx - fsn * nx
     py = fsy - fsn * ny
     pz = fsz - fsn * nz
     old2 = fsx * fsx + fsy * fsy + fsz * fsz
     new2 = px * px + py * py + pz * pz
+    return px, py, pz, old2, new2
+
+
+@njit(cache=True, inline="always")
+def rotate_shear(fsx, fsy, fsz, nx, ny, nz):
+    """Keep the stored shear force in the current tangent plane, magnitude preserved.
+
+    The contact plane turns with the pieces; projecting alone would shrink |Fs| by the
+    cosine of the turn each step, so the projection is rescaled (as LAMMPS and PFC do).
+    """
+    px, py, pz, old2, new2 = shear_projection(fsx, fsy, fsz, nx, ny, nz)
     if new2 > 0.0 and old2 > new2:
         s = math.sqrt(old2 / new2)
         px *= s
         py *= s
         pz *= s
+    return px, py, pz
+
+
+@njit(cache=True, inline="always")
+def rotate_shear_select(fsx, fsy, fsz, nx, ny, nz):
+    """``rotate_shear`` with selects instead of a branch: the same operations on the same
+    operands, so the same bits. The rescale factor is formed even where it is not used
+    (0/0 for a zero history), so callers are compiled with ``error_model="numpy"``."""
+    px, py, pz, old2, new2 = shear_projection(fsx, fsy, fsz, nx, ny, nz)
+    rot = (new2 > 0.0) & (old2 > new2)
+    s = math.sqrt(old2 / new2)
+    px = px * s if rot else px
+    py = py * s if rot else py
+    pz = pz * s if rot else pz
     return px, py, pz
 
 
@@ -146,3 +176,45 @@ def linear_cbond(nx, ny, nz, overlap_m, vrx, vry, vrz, fsx, fsy, fsz, bonded,
         fdy = -cs * vty
         fdz = -cs * vtz
     return fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bonded, d_slip, d_bond
+
+
+@njit(cache=True, inline="always")
+def linear_unbonded(nx, ny, nz, overlap_m, vrx, vry, vrz, fsx, fsy, fsz, kn, ks, cn, cs, fric,
+                    dp_mode, dt_s):
+    """``linear_cbond`` for an unbonded contact whose linear normal force kn * overlap is
+    > 0, written with selects instead of branches, so that a loop over contacts
+    vectorizes: the same operations on the same operands, so the same bits
+    (tests/dem/test_contact_forms.py). Where kn * overlap <= 0 (or for a bonded contact)
+    its results are not those of ``linear_cbond``; the caller redoes such contacts with it.
+    Quotients are formed even where they are not used (0/0 for a zero history or a zero
+    trial force), so callers are compiled with ``error_model="numpy"``.
+
+    Inputs as ``linear_cbond`` (no bond, no bond strengths). Returns (fn_lin, fsx, fsy,
+    fsz, f_dash_n, fdx, fdy, fdz, d_slip_J): ``linear_cbond``'s first eight results and
+    its slip energy (bonded is 0 and d_bond_J 0.0 where the form applies).
+    """
+    vn = vrx * nx + vry * ny + vrz * nz
+    vtx = vrx - vn * nx
+    vty = vry - vn * ny
+    vtz = vrz - vn * nz
+    px, py, pz = rotate_shear_select(fsx, fsy, fsz, nx, ny, nz)
+    fn = kn * overlap_m
+    tx = px - ks * vtx * dt_s
+    ty = py - ks * vty * dt_s
+    tz = pz - ks * vtz * dt_s
+    t_abs = math.sqrt(tx * tx + ty * ty + tz * tz)
+    limit = fric * fn
+    slide = t_abs > limit
+    s = limit / t_abs
+    gx = tx * s if slide else tx
+    gy = ty * s if slide else ty
+    gz = tz * s if slide else tz
+    d_slip = limit * (t_abs - limit) / ks if slide else 0.0
+    sliding = d_slip > 0.0
+    fdn = -cn * vn
+    fdn = -fn if ((dp_mode == 1) | (dp_mode == 3)) & (fn + fdn < 0.0) else fdn
+    nod = ((dp_mode == 2) | (dp_mode == 3)) & sliding
+    fdx = 0.0 if nod else -cs * vtx
+    fdy = 0.0 if nod else -cs * vty
+    fdz = 0.0 if nod else -cs * vtz
+    return fn, gx, gy, gz, fdn, fdx, fdy, fdz, d_slip
