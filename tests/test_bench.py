@@ -9,7 +9,7 @@
   law, and on a system with every branch of the law (bonds, dashpots, a moving disc and a
   cylinder wall, a clump, a fixed ball, local damping, the deformability stiffness); and
   with the balls in shuffled order, where about half the pairs cross the threads' ranges.
-- The vectorized form of the law (``kernels.law_batch``) gives the bits of
+- The vectorized form of the law (``batches.law_batch``) gives the bits of
   ``contact.linear_cbond``.
 """
 import json
@@ -24,10 +24,41 @@ import pytest
 from numba import njit
 
 from soilimpact import bench
-from soilimpact.dem import ContactParams, Model, Simulation
-from soilimpact.dem import kernels as kn
+from soilimpact.dem import ContactParams, Model, Simulation, intrinsics, parallel, serial
+from soilimpact.dem.batches import (
+    F_CN,
+    F_CS,
+    F_FR,
+    F_KN,
+    F_KS,
+    F_NX,
+    F_NY,
+    F_NZ,
+    F_OV,
+    F_SX,
+    F_SY,
+    F_SZ,
+    F_VX,
+    F_VY,
+    F_VZ,
+    KB,
+    KS,
+    NF,
+    O_BOND,
+    O_FLAG,
+    O_FN,
+    O_FX,
+    O_FY,
+    O_FZ,
+    O_SLIP,
+    O_SX,
+    O_SY,
+    O_SZ,
+    law_batch,
+)
 from soilimpact.dem.clump import mass_properties_voxel
 from soilimpact.dem.contact import linear_cbond
+from soilimpact.dem.contact_lists import BALL_BLOCK, PF_CAP, PF_MARGIN
 
 W1 = os.path.join(bench.workload_dir(), bench.WORKLOADS["W1"]["packing"])   # in the repository
 SRC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src")
@@ -111,7 +142,7 @@ def test_run_w_reports_two_thread_ratio_and_its_split(tmp_path):
     split = summary["W1_2t_thread_timing"]
     assert set(split) == {"serial_over_parallel_cycle", "ranges_over_serial_cycle",
                           "slowest_over_mean_range", "cycle_over_slowest_range"}
-    if kn._X86:                                      # (a time-stamp counter to read)
+    if intrinsics._X86:                              # (a time-stamp counter to read)
         assert all(v is not None and v > 0 for v in split.values())
         assert "in process:" in out.stdout
 
@@ -155,7 +186,7 @@ def test_kernels_release_the_gil_for_separate_simulations(tmp_path, monkeypatch)
 
     - Both cycle kernels are compiled with numba's ``nogil`` flag.
     - Another Python thread counts its loop iterations while the kernels run, and a wrapper
-      around ``kernels.advance_serial`` reads that count just before and just after each
+      around ``serial.advance_serial`` reads that count just before and just after each
       call. The switch interval is set far beyond the test's length, so CPython never takes
       the GIL from a thread that holds it: with a kernel that held the GIL the count could
       not change between the two reads of any call. With the GIL released the other thread
@@ -164,7 +195,7 @@ def test_kernels_release_the_gil_for_separate_simulations(tmp_path, monkeypatch)
     - Two simulations stepped on two threads at once end as each does alone (bits)."""
     import sys
     import threading
-    for kernel in (kn.advance_serial, kn.advance_parallel):
+    for kernel in (serial.advance_serial, parallel.advance_parallel):
         assert kernel.targetoptions.get("nogil") is True, kernel
     path, n = _packing(tmp_path, 300)
     sim = _workload_sim(path, n, 1)
@@ -178,14 +209,14 @@ def test_kernels_release_the_gil_for_separate_simulations(tmp_path, monkeypatch)
             count[0] += 1
             stop.wait(1e-4)
     progress = []                                 # the other thread's count over each call
-    real = kn.advance_serial
+    real = serial.advance_serial
 
     def wrapped(*args):
         before = count[0]
         res = real(*args)
         progress.append(count[0] - before)
         return res
-    monkeypatch.setattr(kn, "advance_serial", wrapped)
+    monkeypatch.setattr(serial, "advance_serial", wrapped)
     interval = sys.getswitchinterval()
     th = threading.Thread(target=counter, daemon=True)
     try:
@@ -199,7 +230,7 @@ def test_kernels_release_the_gil_for_separate_simulations(tmp_path, monkeypatch)
         stop.set()
         sys.setswitchinterval(interval)
         th.join()
-    assert progress, "the cycles did not go through kernels.advance_serial"
+    assert progress, "the cycles did not go through serial.advance_serial"
     assert max(progress) > 0, ("no other Python thread ran during any kernel call: the "
                                f"kernels hold the GIL ({len(progress)} calls)")
     monkeypatch.undo()
@@ -240,7 +271,7 @@ def test_workload_trajectory_is_bit_identical_for_1_2_3_threads_and_the_referenc
 @pytest.mark.slow
 def test_many_cross_pairs_keep_the_bits(tmp_path):
     """Balls in shuffled order: about half the pairs straddle the threads' ranges (their
-    law is computed by the thread of their second ball, ``kernels.cross_group``, before
+    law is computed by the thread of their second ball, ``sweep.cross_group``, before
     its range); the bits stay those of one thread and of the reference loop."""
     path, n = _packing(tmp_path)
     pos, rad = bench.load_packing(path, n)
@@ -255,8 +286,8 @@ def test_many_cross_pairs_keep_the_bits(tmp_path):
         runs.append(sim)
         if threads == 2:
             k = sim._k
-            bounds = kn.thread_bounds(k["iptr"], k["bw_ptr"], n, 2)
-            assert kn.cross_pairs(k["pi"], k["pj"], bounds).shape[0] > 0.3 * k["pi"].shape[0]
+            bounds = parallel.thread_bounds(k["iptr"], k["bw_ptr"], n, 2)
+            assert parallel.cross_pairs(k["pi"], k["pj"], bounds).shape[0] > 0.3 * k["pi"].shape[0]
     for other in runs[1:]:
         _assert_same(runs[0], other)
     for other in runs[2:]:
@@ -283,18 +314,19 @@ def test_windows_finish_with_every_range_on_one_numba_thread(tmp_path, monkeypat
 
 
 def test_atomic_intrinsics_of_the_threads_hand_over():
-    """The four shared-memory operations of kernels.window_parallel: a compare-and-swap
+    """The four shared-memory operations of parallel.window_parallel: a compare-and-swap
     stores only over the expected value, an add returns the value before it."""
     @njit
     def use(a):
-        first = kn.atomic_cas(a, 0, 0, 5)
-        second = kn.atomic_cas(a, 0, 0, 7)               # a[0] is 5, not 0: no store
-        old = kn.atomic_add(a, 8, 3)
-        kn.atomic_store(a, 16, 9)
-        kn.cpu_relax()
-        return first, second, old, kn.atomic_load(a, 16), kn.claim(a, 24, 2), kn.claim(a, 24, 2)
+        first = intrinsics.atomic_cas(a, 0, 0, 5)
+        second = intrinsics.atomic_cas(a, 0, 0, 7)       # a[0] is 5, not 0: no store
+        old = intrinsics.atomic_add(a, 8, 3)
+        intrinsics.atomic_store(a, 16, 9)
+        intrinsics.cpu_relax()
+        return (first, second, old, intrinsics.atomic_load(a, 16), parallel.claim(a, 24, 2),
+                parallel.claim(a, 24, 2))
 
-    a = np.zeros(kn.ctl_size(2), np.int64)
+    a = np.zeros(parallel.ctl_size(2), np.int64)
     assert use(a) == (True, False, 0, 9, True, False)
     assert a[0] == 5 and a[8] == 3 and a[16] == 9 and a[24] == 2
 
@@ -350,16 +382,16 @@ def test_rich_system_is_bit_identical_for_1_2_3_threads_and_the_reference():
 def _cbond_lanes(buf, n, dp_mode, dt):
     out = np.empty((n, 9))
     for k in range(n):
-        r = linear_cbond(buf[kn.F_NX * kn.KS + k], buf[kn.F_NY * kn.KS + k],
-                         buf[kn.F_NZ * kn.KS + k], buf[kn.F_OV * kn.KS + k],
-                         buf[kn.F_VX * kn.KS + k], buf[kn.F_VY * kn.KS + k],
-                         buf[kn.F_VZ * kn.KS + k], buf[kn.F_SX * kn.KS + k],
-                         buf[kn.F_SY * kn.KS + k], buf[kn.F_SZ * kn.KS + k], 0,
-                         buf[kn.F_KN * kn.KS + k], buf[kn.F_KS * kn.KS + k],
-                         buf[kn.F_CN * kn.KS + k], buf[kn.F_CS * kn.KS + k],
-                         buf[kn.F_FR * kn.KS + k], dp_mode, 0.0, 0.0, True, dt)
+        r = linear_cbond(buf[F_NX * KS + k], buf[F_NY * KS + k],
+                         buf[F_NZ * KS + k], buf[F_OV * KS + k],
+                         buf[F_VX * KS + k], buf[F_VY * KS + k],
+                         buf[F_VZ * KS + k], buf[F_SX * KS + k],
+                         buf[F_SY * KS + k], buf[F_SZ * KS + k], 0,
+                         buf[F_KN * KS + k], buf[F_KS * KS + k],
+                         buf[F_CN * KS + k], buf[F_CS * KS + k],
+                         buf[F_FR * KS + k], dp_mode, 0.0, 0.0, True, dt)
         fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz = r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]
-        nx, ny, nz = buf[kn.F_NX * kn.KS + k], buf[kn.F_NY * kn.KS + k], buf[kn.F_NZ * kn.KS + k]
+        nx, ny, nz = buf[F_NX * KS + k], buf[F_NY * KS + k], buf[F_NZ * KS + k]
         out[k, 0] = (fn + fdn) * nx + fsx + fdx
         out[k, 1] = (fn + fdn) * ny + fsy + fdy
         out[k, 2] = (fn + fdn) * nz + fsz + fdz
@@ -374,34 +406,34 @@ def _cbond_lanes(buf, n, dp_mode, dt):
 
 @pytest.mark.parametrize("dp_mode", [0, 1, 2, 3])
 def test_vectorized_law_gives_the_bits_of_linear_cbond(dp_mode):
-    """kernels.law_batch (compiled, vectorized) against contact.linear_cbond, lane by lane:
+    """batches.law_batch (compiled, vectorized) against contact.linear_cbond, lane by lane:
     sliding and sticking, zero and turned shear histories, every dashpot mode."""
     rng = np.random.default_rng(11 + dp_mode)
-    n = kn.KB
+    n = KB
     for _ in range(50):
-        buf = np.zeros(kn.NF * kn.KS)
+        buf = np.zeros(NF * KS)
         def f(field, buf=buf):
-            return buf[field * kn.KS:field * kn.KS + n]
+            return buf[field * KS:field * KS + n]
         nrm = rng.normal(size=(3, n))
         nrm /= np.linalg.norm(nrm, axis=0)
-        f(kn.F_NX)[:], f(kn.F_NY)[:], f(kn.F_NZ)[:] = nrm
-        f(kn.F_OV)[:] = rng.uniform(1e-8, 1e-5, n)
-        for fld in (kn.F_VX, kn.F_VY, kn.F_VZ):
+        f(F_NX)[:], f(F_NY)[:], f(F_NZ)[:] = nrm
+        f(F_OV)[:] = rng.uniform(1e-8, 1e-5, n)
+        for fld in (F_VX, F_VY, F_VZ):
             f(fld)[:] = rng.normal(size=n) * rng.choice([0.0, 1e-4, 1e-1], n)
         scale = rng.choice([0.0, 1e-3, 1.0], n)
-        for fld in (kn.F_SX, kn.F_SY, kn.F_SZ):
+        for fld in (F_SX, F_SY, F_SZ):
             f(fld)[:] = rng.normal(size=n) * scale
-        f(kn.F_KN)[:] = rng.uniform(1e4, 1e6, n)
-        f(kn.F_KS)[:] = rng.uniform(1e4, 1e6, n)
-        f(kn.F_CN)[:] = rng.uniform(0, 5, n)
-        f(kn.F_CS)[:] = rng.choice([0.0, 1.0], n) * rng.uniform(0, 5, n)
-        f(kn.F_FR)[:] = rng.choice([0.0, 0.3, 0.5], n)
+        f(F_KN)[:] = rng.uniform(1e4, 1e6, n)
+        f(F_KS)[:] = rng.uniform(1e4, 1e6, n)
+        f(F_CN)[:] = rng.uniform(0, 5, n)
+        f(F_CS)[:] = rng.choice([0.0, 1.0], n) * rng.uniform(0, 5, n)
+        f(F_FR)[:] = rng.choice([0.0, 0.3, 0.5], n)
         want = _cbond_lanes(buf, n, dp_mode, 1e-6)
-        kn.law_batch(n, buf, dp_mode, 1e-6)
-        got = np.stack([f(kn.O_FX), f(kn.O_FY), f(kn.O_FZ), f(kn.O_SX), f(kn.O_SY),
-                        f(kn.O_SZ), f(kn.O_FN), f(kn.O_SLIP), f(kn.O_BOND)], axis=1)
+        law_batch(n, buf, dp_mode, 1e-6)
+        got = np.stack([f(O_FX), f(O_FY), f(O_FZ), f(O_SX), f(O_SY),
+                        f(O_SZ), f(O_FN), f(O_SLIP), f(O_BOND)], axis=1)
         assert np.array_equal(got.view(np.int64), want.view(np.int64))
-        assert not f(kn.O_FLAG).any()
+        assert not f(O_FLAG).any()
         assert (want[:, 7] > 0).any() and (want[:, 7] == 0).any()   # slips and sticks
 
 
@@ -445,7 +477,7 @@ def test_thread_timing_accounts_for_every_threaded_cycle(tmp_path):
         assert tt["parallel_cycles"] + tt["serial_cycles"] == 130
         assert tt["serial_cycles"] == sim.n_serial_cycles > 0
         assert tt["parallel_cycles"] > 0
-        if kn._X86:                                 # (a time-stamp counter to read)
+        if intrinsics._X86:                         # (a time-stamp counter to read)
             assert tt["slowest_over_mean_range"] >= 1.0
             assert tt["cycle_over_slowest_range"] >= 1.0
             assert tt["ranges_over_serial_cycle"] > 0.0
@@ -468,32 +500,32 @@ def test_progress_lines_of_a_threaded_run_say_what_the_threads_gain(tmp_path, ca
         assert len(lines) == 3 and all("ETA" in ln for ln in lines)
         if threads == 1:
             assert not any("cycle gain" in ln for ln in lines)
-        elif kn._X86:
+        elif intrinsics._X86:
             assert "2 threads: cycle gain" in lines[-1] and "hand-over" in lines[-1]
 
 
 def test_rebalance_moves_work_off_the_slow_range():
     rng = np.random.default_rng(0)
-    nb = 40 * kn.BALL_BLOCK + 17
+    nb = 40 * BALL_BLOCK + 17
     iptr = np.concatenate([[0], np.cumsum(rng.integers(2, 5, nb))]).astype(np.int64)
     bw_ptr = np.concatenate([[0], np.cumsum(rng.integers(0, 2, nb))]).astype(np.int64)
     for nt in (2, 3):
-        bounds = kn.thread_bounds(iptr, bw_ptr, nb, nt)
+        bounds = parallel.thread_bounds(iptr, bw_ptr, nb, nt)
         for _ in range(10):
             tcyc = np.zeros((8, nt), np.int64)
             for t in range(nt):
                 lo, hi = bounds[t], bounds[t + 1]
                 work = 2 * (iptr[hi] - iptr[lo]) + (hi - lo) + 3 * (bw_ptr[hi] - bw_ptr[lo])
                 tcyc[:, t] = work * (3 if t == 1 else 1)     # range 1's thread is 3x slower
-            changed, new = kn.rebalance(bounds, tcyc, iptr, bw_ptr, nb)
+            changed, new = parallel.rebalance(bounds, tcyc, iptr, bw_ptr, nb)
             assert new[0] == 0 and new[-1] == nb and np.all(np.diff(new) > 0)
-            assert np.all(new[1:-1] % kn.BALL_BLOCK == 0)
+            assert np.all(new[1:-1] % BALL_BLOCK == 0)
             bounds = new
         share = np.diff(bounds) / nb
         assert share[1] < 0.8 / nt                          # range 1 got less than others
     zero = np.zeros((8, 2), np.int64)                       # no counter: keep the cut
-    b2 = kn.thread_bounds(iptr, bw_ptr, nb, 2)
-    changed, new = kn.rebalance(b2, zero, iptr, bw_ptr, nb)
+    b2 = parallel.thread_bounds(iptr, bw_ptr, nb, 2)
+    changed, new = parallel.rebalance(b2, zero, iptr, bw_ptr, nb)
     assert not changed and np.array_equal(new, b2)
 
 
@@ -513,12 +545,12 @@ def test_prefetch_reach_of_each_block_follows_its_pairs():
     sim.cycle(1)
     m = sim.model
     d = m.pair_j.astype(np.int64) - m.pair_i.astype(np.int64)
-    assert d.max() > kn.PF_CAP                       # the cap is exercised
-    nblk = (n + kn.BALL_BLOCK - 1) // kn.BALL_BLOCK
+    assert d.max() > PF_CAP                       # the cap is exercised
+    nblk = (n + BALL_BLOCK - 1) // BALL_BLOCK
     reach = np.zeros(nblk, np.int64)
-    keep = d <= kn.PF_CAP
-    np.maximum.at(reach, m.pair_i[keep] // kn.BALL_BLOCK, d[keep])
-    expect = np.maximum(reach, np.append(reach[1:], 0)) + kn.PF_MARGIN
+    keep = d <= PF_CAP
+    np.maximum.at(reach, m.pair_i[keep] // BALL_BLOCK, d[keep])
+    expect = np.maximum(reach, np.append(reach[1:], 0)) + PF_MARGIN
     assert np.array_equal(sim._k["nseg"][:, 2], expect)
     # sorted in space, the reach shrinks to a few layers of balls
     sim.sort_balls()

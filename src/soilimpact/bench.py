@@ -18,7 +18,7 @@ set-up: a short warm-up run on a copy of the model, excluded from ``wall_s``),
 ``contact/atom`` averaged), plus ``n_pairs`` (Verlet pairs), ``n_rebuilds``, ``setup_s``,
 ``numba_threads``, ``threading_layer``, and for threaded runs ``n_rebalances`` (re-cuts of
 the threads' ranges) and ``n_serial_cycles`` (cycles the threaded kernels ran on one thread
-because the threads measured slower, see ``dem/kernels.py``) and ``thread_timing``
+because the threads measured slower, see ``dem/parallel.py``) and ``thread_timing``
 (``Simulation.thread_timing``: the threads' gain on a cycle and where the rest went, from
 the time-stamp counter of the parallel cycles and of the serial ones the schedule probes,
 in the same process). ``--threads T`` runs the engine's

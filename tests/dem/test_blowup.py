@@ -74,7 +74,7 @@ def test_ball_pushed_through_a_wall_names_the_wall(params, rho):
 
 
 def model_with_a_pair_across_the_threads(rho, gap_m, speed_m_s):
-    """300 balls on a lattice 4 mm apart (three blocks of kernels.BALL_BLOCK, so two
+    """300 balls on a lattice 4 mm apart (three blocks of contact_lists.BALL_BLOCK, so two
     threads get two ranges); ball 299 next to ball 0, which moves towards it: the pair
     (0, 299) straddles every cut of the ranges (a cross pair, computed by the thread of
     ball 299)."""
@@ -93,7 +93,7 @@ def model_with_a_pair_across_the_threads(rho, gap_m, speed_m_s):
 def test_overlap_of_a_pair_across_the_threads_names_the_same_step_and_balls(params, rho,
                                                                            threads):
     """The blow-up of a pair whose balls two threads own is found in the threads' window
-    (kernels.ensure_group), not by a serial pass: at step 0 for an initial overlap, and at
+    (parallel.ensure_group), not by a serial pass: at step 0 for an initial overlap, and at
     the same step as on one thread for a growing one, naming ids 0 and 299."""
     m = model_with_a_pair_across_the_threads(rho, -1.2e-3, 0.0)   # overlap 0.6 r
     sim = Simulation(m, params(), threads=threads)

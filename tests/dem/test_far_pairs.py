@@ -1,11 +1,12 @@
-"""The far pairs of the fast kernels (``kernels.classify``, FAR_REL): pairs apart whose gap
-exceeds what their balls can have moved since the rebuild (bounded per block of balls) are
-not tested for contact until they could touch. They must change no bit: the trajectories equal the plain reference loop
-(which tests every pair every cycle) while balls move fast enough that far pairs are moved
-back into the tested list many times between rebuilds, when balls are moved from outside
-between two calls, and when bonds are installed on pairs the sweep does not look at. And
-the lists stay what they claim: per block a partition of its pairs, a far pair really apart;
-one fast ball leaves the far pairs of the other blocks alone.
+"""The far pairs of the fast kernels (``contact_lists.classify``, FAR_REL): pairs apart whose
+gap exceeds what their balls can have moved since the rebuild (bounded per block of balls)
+are not tested for contact until they could touch. They must change no bit: the
+trajectories equal the plain reference loop (which tests every pair every cycle) while
+balls move fast enough that far pairs are moved back into the tested list many times
+between rebuilds, when balls are moved from outside between two calls, and when bonds are
+installed on pairs the sweep does not look at. And the lists stay what they claim: per
+block a partition of its pairs, a far pair really apart; one fast ball leaves the far pairs
+of the other blocks alone.
 """
 import dataclasses
 
@@ -13,7 +14,7 @@ import numpy as np
 import pytest
 
 from soilimpact import bench
-from soilimpact.dem import kernels as kn
+from soilimpact.dem.contact_lists import BALL_BLOCK
 
 N = 500
 
@@ -56,8 +57,8 @@ def _check_lists(sim):
     d_now = np.sqrt(((m.pos_m - m.pos_ref_m) ** 2).sum(axis=1).max())
     n_far = n_back = 0
     for blk in range(nseg.shape[0]):
-        s0 = iptr[blk * kn.BALL_BLOCK]
-        s1 = iptr[min(m.n_balls, (blk + 1) * kn.BALL_BLOCK)]
+        s0 = iptr[blk * BALL_BLOCK]
+        s1 = iptr[min(m.n_balls, (blk + 1) * BALL_BLOCK)]
         na, ni, _, fq, fe, _ = nseg[blk]
         a = k["alist"][s0:s0 + na]
         i = k["ilist"][s0:s0 + ni]
@@ -102,7 +103,7 @@ def test_a_ball_moved_between_calls_meets_its_far_partner():
     k, m = fast._k, fast.model
     nseg, iptr = k["nseg"], k["iptr"]
     blk = int(np.argmax(nseg[:, 4] - nseg[:, 3]))
-    s0 = iptr[blk * kn.BALL_BLOCK]
+    s0 = iptr[blk * BALL_BLOCK]
     p = int(k["flist"][s0 + nseg[blk, 4] - 1])        # the block's farthest far pair
     i, j = int(m.pair_i[p]), int(m.pair_j[p])
     gap = np.linalg.norm(m.pos_m[j] - m.pos_m[i]) - m.radius_m[i] - m.radius_m[j]
@@ -125,8 +126,8 @@ def test_bonds_installed_on_far_pairs_act_at_once():
     fast.cycle(5)
     ref.cycle(5, reference=True)
     k = fast._k
-    far = np.concatenate([k["flist"][k["iptr"][b * kn.BALL_BLOCK] + q0:
-                                     k["iptr"][b * kn.BALL_BLOCK] + q1]
+    far = np.concatenate([k["flist"][k["iptr"][b * BALL_BLOCK] + q0:
+                                     k["iptr"][b * BALL_BLOCK] + q1]
                           for b, (q0, q1) in enumerate(k["nseg"][:, 3:5])])
     gap_m = 0.5 * fast.skin_m
     assert fast.install_bonds(gap_m) == ref.install_bonds(gap_m) > 0
@@ -141,7 +142,7 @@ def test_bonds_installed_on_far_pairs_act_at_once():
 
 
 def test_one_fast_ball_leaves_the_far_pairs_of_the_other_blocks_alone():
-    """The bound is per block (kernels.far_threshold): one ball flung at 2 m/s moves 0.4
+    """The bound is per block (contact_lists.far_threshold): one ball flung at 2 m/s moves 0.4
     skin, twice that exceeds most gaps, yet the other blocks keep most of their far pairs
     (the lattice's slight overlaps set them moving a little too)."""
     fast, ref, _ = _lattice(0.0)
@@ -157,8 +158,8 @@ def test_one_fast_ball_leaves_the_far_pairs_of_the_other_blocks_alone():
     assert fast.n_rebuilds == 1
     m = fast.model
     d_now = np.sqrt(((m.pos_m - m.pos_ref_m) ** 2).sum(axis=1).max())
-    gaps = k["fgap"][np.concatenate([np.arange(k["iptr"][b * kn.BALL_BLOCK],
-                                               k["iptr"][b * kn.BALL_BLOCK] + k["nseg"][b, 4])
+    gaps = k["fgap"][np.concatenate([np.arange(k["iptr"][b * BALL_BLOCK],
+                                               k["iptr"][b * BALL_BLOCK] + k["nseg"][b, 4])
                                      for b in range(k["nseg"].shape[0])])]
     far_after = k["nseg"][:, 4] - k["nseg"][:, 3]
     global_keeps = np.sum(gaps > 2.0 * d_now)       # (what one bound for all would keep)

@@ -2,14 +2,14 @@
 
 ``advance`` (njit) runs up to ``n`` cycles without returning to Python and stops early when
 the Verlet list must be rebuilt or something blew up; it is the plain reference loop.
-``Simulation`` runs the same cycle with the fast kernels of ``kernels.py`` (same law, same
-force sums, same trajectories; one thread or numba threads, bit-identical for any thread
-count) and orchestrates: it rebuilds neighbour lists (carrying contact histories) and the
-per-rebuild data of the kernels, updates the automatic time step, evaluates stop conditions
-every ``check_every`` cycles, logs progress and writes checkpoints.
+``Simulation`` runs the same cycle with the fast kernels (``serial.py``, ``parallel.py``;
+same law, same force sums, same trajectories; one thread or numba threads, bit-identical
+for any thread count) and orchestrates: it rebuilds neighbour lists (carrying contact
+histories) and the per-rebuild data of the kernels, updates the automatic time step,
+evaluates stop conditions every ``check_every`` cycles, logs progress and writes
+checkpoints.
 """
 import logging
-import math
 import os
 import time
 from dataclasses import dataclass
@@ -19,14 +19,28 @@ import numpy as np
 from numba import njit
 
 from . import energy as en
-from . import kernels as kn
+from . import parallel, serial
 from .clump import bodies_kinetic_energy, integrate_bodies, place_pebbles
-from .forces import (ERR_NONFINITE, ERR_OVERLAP, pair_forces, pairs_dashpot_power,
-                     wall_forces, walls_dashpot_power)
-from .integrate import (contact_duration, integrate_balls, integrate_walls, kinetic_energy,
-                        stiffness_timestep)
+from .contact_lists import BALL_BLOCK, NBS, prepare_pairs, prepare_walls
+from .forces import (
+    ERR_NONFINITE,
+    ERR_OVERLAP,
+    pair_forces,
+    pairs_dashpot_power,
+    wall_forces,
+    walls_dashpot_power,
+)
+from .integrate import (
+    contact_duration,
+    integrate_balls,
+    integrate_walls,
+    kinetic_energy,
+    stiffness_timestep,
+)
 from .neighbours import build_pairs, carry_history, max_displacement2
 from .ordering import spatial_order
+from .parallel import SCHED_PAR, SCHED_SER, SCHED_SIZE
+from .serial import NEED_NONE, NEED_REBUILD, NEED_WALLS
 
 log = logging.getLogger("soilimpact.dem")
 
@@ -196,10 +210,10 @@ class Simulation:
         self.n_wall_rebuilds = 0
         self.n_rebalances = 0              # re-cuts of the threads' ball ranges (kernels)
         # cycles between two re-cuts of the threads' ranges from their measured times
-        # (0: the static cut of kernels.thread_bounds); the results do not depend on it
+        # (0: the static cut of parallel.thread_bounds); the results do not depend on it
         self.rebalance_every = 32
         # the kernels' parallel/serial schedule state and their cycle times (thread_timing)
-        self._sched = np.zeros(kn.SCHED_SIZE)
+        self._sched = np.zeros(SCHED_SIZE)
         self.n_serial_cycles = 0           # cycles run serially by the threaded kernels
         self.lost_bonds = 0
         if threads is None:
@@ -267,23 +281,23 @@ class Simulation:
         changed (``_check_prepared``)."""
         m, p = self.model, self.params
         n, npair = m.n_balls, m.pair_i.shape[0]
-        nblk = (n + kn.BALL_BLOCK - 1) // kn.BALL_BLOCK
+        nblk = (n + BALL_BLOCK - 1) // BALL_BLOCK
         # working arrays allocated by numpy (transparent huge pages: fewer TLB misses)
         pi, pj = np.empty(npair, np.uint32), np.empty(npair, np.uint32)
         iptr, inv = np.empty(n + 1, np.int64), np.empty((n, 2))
-        if not kn.prepare_pairs(m.pair_i, m.pair_j, m.mass_kg, m.inertia_kg_m2, n, pi, pj,
+        if not prepare_pairs(m.pair_i, m.pair_j, m.mass_kg, m.inertia_kg_m2, n, pi, pj,
                                 iptr, inv):
             raise ValueError("Model pair list is not sorted by (i, j) with i < j < n_balls")
         self._k = {"pair_i": m.pair_i, "pair_key": self._pair_key(),
                    "radius": m.radius_m.copy(), "mass": m.mass_kg.copy(),
                    "inertia": m.inertia_kg_m2.copy(), "pi": pi, "pj": pj, "iptr": iptr,
-                   "inv": inv, "bs": np.empty((n, kn.NBS)), "acc": np.zeros((n, 8)),
+                   "inv": inv, "bs": np.empty((n, NBS)), "acc": np.zeros((n, 8)),
                    "lbuf": np.empty(npair, np.uint32), "nwbuf": np.empty(npair, np.uint32),
                    "lp": np.array([p.emod_Pa, p.ks_over_kn, p.kn_const_N_m, p.ks_const_N_m,
                                    p.dp_nratio, p.dp_sratio, p.gamma_n_per_s], np.float64),
                    # contact lists per block of balls, sorted into touching / apart / far
                    # apart at the next cycle (nl[2] = 1); nseg: per block, their lengths
-                   # and how far ahead the sweep prefetches (kernels.classify)
+                   # and how far ahead the sweep prefetches (contact_lists.classify)
                    "nseg": np.zeros((nblk, 6), np.int64),
                    "alist": np.zeros(npair, np.uint32), "ilist": np.zeros(npair, np.uint32),
                    "flist": np.zeros(npair, np.uint32), "fgap": np.zeros(npair),
@@ -296,7 +310,7 @@ class Simulation:
         m, p = self.model, self.params
         # candidates within 2 skins: a ball moves < skin from here before the next full
         # rebuild (< skin/2 from pos_ref, twice), a wall < skin/2 before the next wall rebuild
-        bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball = kn.prepare_walls(
+        bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball = prepare_walls(
             m.wkind, m.wpoint_m, m.wdir, m.wradius_m, m.wextent_m, m.wmass_kg, m.wactive,
             m.pos_m, m.radius_m, m.mass_kg, m.wshear_N, 2.0 * self.skin_m, p.emod_Pa,
             p.ks_over_kn, p.dp_nratio, p.dp_sratio, p.kn_const_N_m, p.ks_const_N_m,
@@ -346,7 +360,7 @@ class Simulation:
 
     # ---------------------------------------------------------------- stepping
     def _advance(self, n):
-        """Up to n cycles in the kernels; returns (cycles done, kernels.NEED_*)."""
+        """Up to n cycles in the kernels; returns (cycles done, serial.NEED_*)."""
         self._check_prepared()
         m, p, k = self.model, self.params, self._k
         if self.fmag.shape[0] != m.n_balls:
@@ -371,13 +385,13 @@ class Simulation:
             # the balls are cut into `threads` ranges whatever numba's thread count (the
             # bits do not depend on either); numba cannot run more than NUMBA_NUM_THREADS
             numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-            res = kn.advance_parallel(threads, self.rebalance_every, self._sched, *args)
+            res = parallel.advance_parallel(threads, self.rebalance_every, self._sched, *args)
             self.n_serial_cycles += int(k["nl"][0])
             k["nl"][0] = 0
             self.n_rebalances += int(k["nl"][1])
             k["nl"][1] = 0
             return res
-        return kn.advance_serial(*args)
+        return serial.advance_serial(*args)
 
     def _advance_reference(self, n):
         """Up to n cycles of the plain reference loop ``advance`` (for tests)."""
@@ -394,7 +408,7 @@ class Simulation:
             p.cb_shearf_N, p.shear_limited, p.kn_const_N_m, p.ks_const_N_m, p.gamma_n_per_s,
             self.gravity, self.local_damping, self.dt_s,
             self.max_overlap_fraction, self.energy, self.err)
-        return done, kn.NEED_REBUILD if need else kn.NEED_NONE
+        return done, NEED_REBUILD if need else NEED_NONE
 
     def cycle(self, n, reference=False):
         """Run exactly n cycles (rebuilding neighbours as needed).
@@ -413,9 +427,9 @@ class Simulation:
             if self.err[0] != 0:
                 self._raise_blowup()
             left -= int(done)
-            if need == kn.NEED_REBUILD:
+            if need == NEED_REBUILD:
                 self.rebuild()
-            elif need == kn.NEED_WALLS:
+            elif need == NEED_WALLS:
                 self._prepare_walls()
         self.energy[en.E_KINETIC] = self.kinetic_energy()
 
@@ -471,11 +485,11 @@ class Simulation:
                 eta = (max_steps - (self.model.step - start_step)) / max(rate, 1e-9)
                 tt = self.thread_timing() if self.threads > 1 else None
                 split = ("" if not tt or tt["serial_over_parallel_cycle"] is None else
-                         "; %d threads: cycle gain %.2f (ranges' time / serial cycle %.2f, "
-                         "wait %.3f, hand-over %.3f)" % (
-                             self.threads, tt["serial_over_parallel_cycle"],
-                             tt["ranges_over_serial_cycle"], tt["slowest_over_mean_range"],
-                             tt["cycle_over_slowest_range"]))
+                         f"; {self.threads:d} threads: cycle gain "
+                         f"{tt['serial_over_parallel_cycle']:.2f} (ranges' time / serial cycle "
+                         f"{tt['ranges_over_serial_cycle']:.2f}, wait "
+                         f"{tt['slowest_over_mean_range']:.3f}, hand-over "
+                         f"{tt['cycle_over_slowest_range']:.3f})")
                 log.info("%s: step %d, t = %.6g s, dt = %.3g s, %.0f steps/s, "
                          "%.3g particle-steps/s, ETA at most %.0f s%s", label, self.model.step,
                          self.model.time_s, self.dt_s, rate, rate * self.model.n_balls, eta,
@@ -549,8 +563,8 @@ class Simulation:
         slowest_over_mean_range * cycle_over_slowest_range), T the ranges per cycle.
         """
         s = self._sched
-        npar, tpar, tslow, tsum, nrange = s[kn.SCHED_PAR:kn.SCHED_PAR + 5]
-        nser, tser = s[kn.SCHED_SER:kn.SCHED_SER + 2]
+        npar, tpar, tslow, tsum, nrange = s[SCHED_PAR:SCHED_PAR + 5]
+        nser, tser = s[SCHED_SER:SCHED_SER + 2]
         out = {"parallel_cycles": int(npar), "serial_cycles": int(nser),
                "serial_over_parallel_cycle": None, "ranges_over_serial_cycle": None,
                "slowest_over_mean_range": None, "cycle_over_slowest_range": None}

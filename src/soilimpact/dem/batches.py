@@ -1,0 +1,218 @@
+"""The contact law of the fast kernels, in batches of ``KB`` contacts.
+
+The sweep (sweep.py) gathers the geometry of a batch of contacts into a buffer; the law is
+then evaluated over the whole batch in loops that LLVM vectorizes (``law_batch``: the
+branch-free form ``contact.linear_unbonded`` of the law; ``pair_constants_batch``: the
+ball-ball constants of ``contact.ball_ball_stiffness`` and ``contact.dashpot_coefficients``),
+and the lanes that form does not cover (bonded contacts, kn * overlap <= 0) are redone by
+``contact.linear_cbond`` itself (``law_fallback``). Same operations on the same operands as
+the reference loop (forces.py), so the same bits.
+
+Also here: the dashpot power of a contact's first and last step (forces.py), called out of
+line from the sweep's rare branches.
+"""
+from numba import njit
+
+from .contact import ball_ball_stiffness, dashpot_coefficients, linear_cbond, linear_unbonded
+from .forces import dashpot_du_term, pair_dashpot_power, wall_dashpot_power
+
+# A batch buffer holds KB contacts: field f of contact k at buf[f * KS + k] (one array, so
+# that LLVM sees no possible aliasing and vectorizes the loops over a batch). 128: fewer,
+# longer vector loops and fewer hand-overs from the pairs to the walls and the law of
+# motion than 32, faster than 64 and 256 (benchmarks/RUNS.md, Runs R - T).
+KB = 128
+KS = KB + 8             # row stride: rows 4 KiB apart would alias in the L1 cache
+# law inputs
+F_NX, F_NY, F_NZ, F_OV, F_VX, F_VY, F_VZ, F_SX, F_SY, F_SZ = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+F_KN, F_KS, F_CN, F_CS, F_FR, F_AI, F_AJ = 10, 11, 12, 13, 14, 15, 16
+# law outputs
+O_FX, O_FY, O_FZ, O_CX, O_CY, O_CZ = 17, 18, 19, 20, 21, 22
+O_SX, O_SY, O_SZ, O_FN, O_DASH, O_SLIP, O_BOND, O_FLAG = 23, 24, 25, 26, 27, 28, 29, 30
+# radii and masses of the two balls (pairs: the law's constants are formed from them)
+R_RI, R_RJ, R_MI, R_MJ = 31, 32, 33, 34
+# the dashpot work's second-order remainder (forces.dashpot_du_term): its inputs, output
+F_IM, F_IR, O_DU = 35, 36, 37
+NF = 38
+FLAG_FALLBACK = 1.0     # not an unbonded contact with kn * overlap > 0: the full law
+
+
+@njit(cache=True, inline="always")
+def pair_constants(ri, rj, mi, mj, lp):
+    """kn, ks, cn, cs of a ball pair, by the expressions of forces.pair_forces.
+    lp = (emod, ks_over_kn, kn_const, ks_const, beta_n, beta_s, gamma_n)."""
+    kn, ks = ball_ball_stiffness(ri, rj, lp[0], lp[1], lp[2], lp[3])
+    mc = mi * mj / (mi + mj)
+    cn, cs = dashpot_coefficients(mc, kn, ks, lp[4], lp[5], lp[6])
+    return kn, ks, cn, cs
+
+
+@njit(cache=True)
+def pair_state_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx, vjy, vjz,
+                     wjx, wjy, wjz, fsx, fsy, fsz, bonded, lp, fric, dp_mode, tenf, shearf,
+                     shear_limited, dt):
+    """forces.pair_dashpot_power, out of line: a rare branch of the loops (inlined, its code
+    made them slower)."""
+    return pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx,
+                              vjy, vjz, wjx, wjy, wjz, fsx, fsy, fsz, bonded, lp, fric, dp_mode,
+                              tenf, shearf, shear_limited, dt)
+
+
+@njit(cache=True)
+def pair_power_call(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx, vjy, vjz,
+                    wjx, wjy, wjz, lp, fric, dp_mode, tenf, shearf, shear_limited, dt):
+    """pair_state_power of an unbonded pair without shear history (one that separated)."""
+    return pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx,
+                              vjy, vjz, wjx, wjy, wjz, 0.0, 0.0, 0.0, 0, lp, fric, dp_mode,
+                              tenf, shearf, shear_limited, dt)
+
+
+@njit(cache=True)
+def wall_power_call(overlap, nx, ny, nz, r, vx, vy, vz, wx, wy, wz, wvx, wvy, wvz, kn, ks, cn,
+                    cs, fric, dp_mode, dt):
+    """forces.wall_dashpot_power, out of line (as pair_power_call)."""
+    return wall_dashpot_power(overlap, nx, ny, nz, r, vx, vy, vz, wx, wy, wz, wvx, wvy, wvz,
+                              kn, ks, cn, cs, fric, dp_mode, dt)
+
+
+@njit(cache=True, error_model="numpy")
+def law_batch(n, buf, dp_mode, dt):
+    """The law over the n contacts of a batch whose geometry is in the buffer (walls):
+    ``linear_unbonded``, the total force F on piece 2, n x F, the energy terms, and
+    O_FLAG = FLAG_FALLBACK where kn * overlap <= 0 (the caller redoes those lanes)."""
+    for k in range(n):
+        nx = buf[F_NX * KS + k]
+        ny = buf[F_NY * KS + k]
+        nz = buf[F_NZ * KS + k]
+        overlap = buf[F_OV * KS + k]
+        vrx = buf[F_VX * KS + k]
+        vry = buf[F_VY * KS + k]
+        vrz = buf[F_VZ * KS + k]
+        kn = buf[F_KN * KS + k]
+        fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip = linear_unbonded(
+            nx, ny, nz, overlap, vrx, vry, vrz, buf[F_SX * KS + k], buf[F_SY * KS + k],
+            buf[F_SZ * KS + k], kn, buf[F_KS * KS + k], buf[F_CN * KS + k],
+            buf[F_CS * KS + k], buf[F_FR * KS + k], dp_mode, dt)
+        fx = (fn + fdn) * nx + fsx + fdx
+        fy = (fn + fdn) * ny + fsy + fdy
+        fz = (fn + fdn) * nz + fsz + fdz
+        buf[O_FX * KS + k] = fx
+        buf[O_FY * KS + k] = fy
+        buf[O_FZ * KS + k] = fz
+        buf[O_CX * KS + k] = ny * fz - nz * fy           # n x F
+        buf[O_CY * KS + k] = nz * fx - nx * fz
+        buf[O_CZ * KS + k] = nx * fy - ny * fx
+        buf[O_SX * KS + k] = fsx
+        buf[O_SY * KS + k] = fsy
+        buf[O_SZ * KS + k] = fsz
+        buf[O_FN * KS + k] = fn
+        vn = vrx * nx + vry * ny + vrz * nz
+        buf[O_DASH * KS + k] = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+        buf[O_SLIP * KS + k] = d_slip
+        buf[O_BOND * KS + k] = 0.0
+        buf[O_FLAG * KS + k] = 0.0 if kn * overlap > 0.0 else FLAG_FALLBACK
+
+
+@njit(cache=True, error_model="numpy")
+def du_batch(n, buf, shear_dashpot, dt):
+    """O_DU = forces.dashpot_du_term of the n contacts of a batch, once the law (and its
+    fallback lanes) gave their forces: a loop of its own, which vectorizes. Without shear
+    dashpots (cs = 0: the benchmark workloads) its shear part, 0, is not formed (nor F_IR
+    gathered): the same bits."""
+    if not shear_dashpot:
+        for k in range(n):
+            fnn = (buf[O_FX * KS + k] * buf[F_NX * KS + k]
+                   + buf[O_FY * KS + k] * buf[F_NY * KS + k]
+                   + buf[O_FZ * KS + k] * buf[F_NZ * KS + k])
+            dun = dt * fnn * buf[F_IM * KS + k]
+            buf[O_DU * KS + k] = 0.25 * dt * (buf[F_CN * KS + k] * dun * dun + 0.0)
+        return
+    for k in range(n):
+        buf[O_DU * KS + k] = dashpot_du_term(
+            buf[O_FX * KS + k], buf[O_FY * KS + k], buf[O_FZ * KS + k], buf[F_NX * KS + k],
+            buf[F_NY * KS + k], buf[F_NZ * KS + k], buf[F_IM * KS + k], buf[F_IR * KS + k],
+            buf[F_CN * KS + k], buf[F_CS * KS + k], dt)
+
+
+@njit(cache=True, error_model="numpy")
+def pair_constants_batch(n, buf, fric, lp):
+    """kn, ks, cn, cs and the friction of the n ball-ball contacts of a batch, from their
+    radii and masses in the buffer: ``pair_constants`` in a loop that vectorizes (lp's
+    entries read once, before it: the buffer's stores could otherwise alias them).
+    lp = (emod, ks_over_kn, kn_const, ks_const, beta_n, beta_s, gamma_n).
+
+    With constant stiffnesses and no critical-damping dashpots (beta_n = beta_s = 0, the
+    benchmark workloads' law) ``ball_ball_stiffness`` returns (kn_const, ks_const) and the
+    terms 2 * 0 * sqrt(m_c k) of ``dashpot_coefficients`` are exactly +0: they are not
+    formed, the same bits with two square roots and a division fewer per contact."""
+    emod = lp[0]
+    ks_over_kn = lp[1]
+    kn_const = lp[2]
+    ks_const = lp[3]
+    beta_n = lp[4]
+    beta_s = lp[5]
+    gamma_n = lp[6]
+    if kn_const > 0.0 and beta_n == 0.0 and beta_s == 0.0:
+        for k in range(n):
+            mi = buf[R_MI * KS + k]
+            mj = buf[R_MJ * KS + k]
+            mc = mi * mj / (mi + mj)
+            buf[F_KN * KS + k] = kn_const
+            buf[F_KS * KS + k] = ks_const
+            buf[F_CN * KS + k] = mc * gamma_n
+            buf[F_CS * KS + k] = 0.0
+            buf[F_FR * KS + k] = fric
+        return
+    for k in range(n):
+        kn, ks = ball_ball_stiffness(buf[R_RI * KS + k], buf[R_RJ * KS + k], emod, ks_over_kn,
+                                     kn_const, ks_const)
+        mi = buf[R_MI * KS + k]
+        mj = buf[R_MJ * KS + k]
+        cn, cs = dashpot_coefficients(mi * mj / (mi + mj), kn, ks, beta_n, beta_s, gamma_n)
+        buf[F_KN * KS + k] = kn
+        buf[F_KS * KS + k] = ks
+        buf[F_CN * KS + k] = cn
+        buf[F_CS * KS + k] = cs
+        buf[F_FR * KS + k] = fric
+
+
+@njit(cache=True, error_model="numpy")
+def pair_law_batch(n, buf, fric, dp_mode, dt, lp):
+    """``law_batch`` for ball-ball contacts: their constants first (``pair_constants_batch``,
+    kept in the buffer for the fallback lanes)."""
+    pair_constants_batch(n, buf, fric, lp)
+    law_batch(n, buf, dp_mode, dt)
+
+
+@njit(cache=True, error_model="numpy")
+def law_fallback(k, buf, bonded, tenf, shearf, shear_limited, dp_mode, dt):
+    """Lane k again with the full ``contact.linear_cbond`` (bonded contacts, kn * overlap
+    <= 0); returns the new bond flag."""
+    nx = buf[F_NX * KS + k]
+    ny = buf[F_NY * KS + k]
+    nz = buf[F_NZ * KS + k]
+    vrx = buf[F_VX * KS + k]
+    vry = buf[F_VY * KS + k]
+    vrz = buf[F_VZ * KS + k]
+    fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
+        nx, ny, nz, buf[F_OV * KS + k], vrx, vry, vrz, buf[F_SX * KS + k], buf[F_SY * KS + k],
+        buf[F_SZ * KS + k], bonded, buf[F_KN * KS + k], buf[F_KS * KS + k],
+        buf[F_CN * KS + k], buf[F_CS * KS + k], buf[F_FR * KS + k], dp_mode, tenf, shearf,
+        shear_limited, dt)
+    fx = (fn + fdn) * nx + fsx + fdx
+    fy = (fn + fdn) * ny + fsy + fdy
+    fz = (fn + fdn) * nz + fsz + fdz
+    buf[O_FX * KS + k] = fx
+    buf[O_FY * KS + k] = fy
+    buf[O_FZ * KS + k] = fz
+    buf[O_CX * KS + k] = ny * fz - nz * fy
+    buf[O_CY * KS + k] = nz * fx - nx * fz
+    buf[O_CZ * KS + k] = nx * fy - ny * fx
+    buf[O_SX * KS + k] = fsx
+    buf[O_SY * KS + k] = fsy
+    buf[O_SZ * KS + k] = fsz
+    buf[O_FN * KS + k] = fn
+    vn = vrx * nx + vry * ny + vrz * nz
+    buf[O_DASH * KS + k] = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+    buf[O_SLIP * KS + k] = d_slip
+    buf[O_BOND * KS + k] = d_bond
+    return bnew

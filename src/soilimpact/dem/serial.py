@@ -1,0 +1,269 @@
+"""The production DEM cycle: the law and the force sums of ``engine.advance`` (the plain
+reference loop over ``forces.pair_forces``, ``forces.wall_forces`` and
+``integrate.integrate_balls``), made fast. Same trajectories, bit for bit.
+
+The fast kernels, each module importing only those before it:
+
+- intrinsics.py: LLVM intrinsics (prefetch, cycle counter, atomics, spin-wait hint);
+- contact_lists.py: the per-rebuild data, the packed ball rows and the contact lists;
+- batches.py: the contact law in vectorized batches (contact.py's two forms of the law);
+- sweep.py: one cycle of a range of balls (``range_step``) and the threads' cross pairs;
+- serial.py (here): the end of a cycle (``finish_step``: energies, walls, clumps) and
+  ``advance_serial``, the cycles on the calling thread;
+- parallel.py: the same cycles on numba threads (``advance_parallel``).
+
+Per call: the balls' state is packed into rows (``contact_lists.pack_balls``), the working
+state until the end of the call; the contact lists are sorted again where the pair list
+or the bonds changed (``contact_lists.classify``); the strain energy is evaluated once,
+after the last cycle.
+
+Determinism. Every ball's force, torque and |F| are summed from 0.0 over its pairs in
+ascending pair index, then over its walls in wall order: the order of the reference
+loop's scatter. Energies are summed per block of ``BALL_BLOCK`` balls (the pairs of the
+balls of a block as first index, the walls and the motion of the balls of the block),
+then over blocks in order. None of this depends on the thread count: ``advance_serial``
+sweeps all balls on one thread (``sweep.range_step`` over [0, N)); ``advance_parallel``
+runs the very same code on ranges of balls (parallel.py). So any thread count gives the
+same bits (tests/test_bench.py), and the same trajectory as the reference loop; only the
+energy sums are associated differently (per block).
+
+``advance_serial`` and ``parallel.advance_parallel`` release the GIL (``nogil``):
+separate simulations may run on separate Python threads (benchmarks/corun.py does, to
+tell what two threads of one process cost on a machine from what our ranges cost).
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from .clump import integrate_bodies
+from .contact import ball_ball_stiffness
+from .contact_lists import (
+    BALL_BLOCK,
+    BS_M,
+    BS_R,
+    BS_V,
+    BS_W,
+    BS_X,
+    block_displacements,
+    classify,
+    pack_balls,
+    unpack_balls,
+)
+from .forces import ERR_OVERLAP, pair_dashpot_power, wall_dashpot_power
+from .integrate import integrate_walls
+from .neighbours import displacement2
+from .sweep import NX, range_step
+from .walls import wall_contact
+
+NEED_NONE = 0
+NEED_REBUILD = 1        # some ball moved more than skin/2: full neighbour rebuild
+NEED_WALLS = 2          # some wall moved more than skin/2: wall candidates only
+
+
+@njit(cache=True)
+def finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel, bquat,
+                bangmom, bmass, binertia, pos, vel, angvel, force, torque, body, offset,
+                pos_ref, wpoint, wvel, wmass, wactive, wpoint_ref, gravity, local_damping, dt,
+                half_skin2, d2max, bs, bdisp, final):
+    """Energies over blocks in block order, the walls' forces and motion,
+    the clumps. Returns (NEED_* for the cycle, the largest squared displacement of a ball
+    since the last rebuild: d2max, the balls', with the clumps' pebbles).
+
+    The force on a wall is summed every cycle only for a wall with mass (its motion needs
+    it); the others' are summed in the last cycle of a call (``final``), as nothing reads
+    them before: a serial loop over all wall candidates (a few thousand in W1) saved per
+    cycle."""
+    pd = 0.0
+    ps = 0.0
+    pb = 0.0
+    for blk in range(pe.shape[0]):
+        pd += pe[blk, 0] + pe[blk, 3]
+        ps += pe[blk, 1]
+        pb += pe[blk, 2]
+    t = np.zeros(7)
+    for blk in range(be.shape[0]):
+        for k in range(7):
+            t[k] += be[blk, k]
+    energy[2] += pd
+    energy[3] += ps
+    energy[4] += pb
+    energy[2] += t[0]
+    energy[3] += t[1]
+    energy[4] += t[2]
+    energy[6] += t[3]
+    energy[5] += t[4]
+    energy[7] += t[5]
+    energy[8] += t[6]
+    for w in range(wkind.shape[0]):
+        if not (final or (wmass[w] > 0.0 and wactive[w])):
+            continue
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        for k in range(wc_ptr[w], wc_ptr[w + 1]):
+            c = wc_idx[k]
+            sx -= wout[c, 0]
+            sy -= wout[c, 1]
+            sz -= wout[c, 2]
+        wforce[w, 0] = sx
+        wforce[w, 1] = sy
+        wforce[w, 2] = sz
+    if bmass.shape[0] > 0:
+        integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel, force,
+                         torque, body, offset, gravity, local_damping, dt, energy)
+        for i in range(pos.shape[0]):
+            if body[i] >= 0:
+                for k in range(3):
+                    bs[i, BS_X + k] = pos[i, k]
+                    bs[i, BS_V + k] = vel[i, k]
+                    bs[i, BS_W + k] = angvel[i, k]
+                d2 = displacement2(pos, pos_ref, i)
+                d2max = max(d2max, d2)
+                blk = i // BALL_BLOCK              # (the sweep left the pebbles out)
+                bdisp[blk] = max(bdisp[blk], math.sqrt(d2))
+    integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt, energy)
+    if d2max > half_skin2:
+        return NEED_REBUILD, d2max
+    for w in range(wkind.shape[0]):
+        if wactive[w]:
+            ex = wpoint[w, 0] - wpoint_ref[w, 0]
+            ey = wpoint[w, 1] - wpoint_ref[w, 1]
+            ez = wpoint[w, 2] - wpoint_ref[w, 2]
+            if ex * ex + ey * ey + ez * ez > half_skin2:
+                return NEED_WALLS, d2max
+    return NEED_NONE, d2max
+
+
+@njit(cache=True)
+def strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout, wc_ball, bw_w, wk,
+                  wshear):
+    """Energy stored in the linear springs of all contacts (pairs, then walls)."""
+    total = 0.0
+    npair = pair_fn.shape[0]
+    for b0 in range(0, npair, 1024):
+        loc = 0.0
+        for p in range(b0, min(npair, b0 + 1024)):
+            fn = pair_fn[p]
+            s2 = pair_shear[p, 0] ** 2 + pair_shear[p, 1] ** 2 + pair_shear[p, 2] ** 2
+            if fn == 0.0 and s2 == 0.0:
+                continue
+            kn, ks = ball_ball_stiffness(radius[pair_i[p]], radius[pair_j[p]], lp[0], lp[1],
+                                         lp[2], lp[3])
+            loc += 0.5 * fn * fn / kn + 0.5 * s2 / ks
+        total += loc
+    loc = 0.0
+    for c in range(wc_ball.shape[0]):
+        fn = wout[c, 3]
+        b = wc_ball[c]
+        w = bw_w[c]
+        loc += 0.5 * fn * fn / wk[c, 0] + 0.5 * (wshear[b, w, 0] ** 2 + wshear[b, w, 1] ** 2
+                                                + wshear[b, w, 2] ** 2) / wk[c, 1]
+    return total + loc
+
+
+@njit(cache=True)
+def contacts_dashpot_power(pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp,
+                           fric, dp_mode, tenf, shearf, shear_limited, wout, wc_ball, bw_w, wk,
+                           wkind, wpoint, wdir, wradius, wextent, wvel, wfric, walls, dt):
+    """The dashpot power of the pairs in contact (alist) and, with ``walls``, of the wall
+    contacts of the last step (wout[:, 3] != 0), at the packed state: a call's opening and
+    closing quarters of the dashpot work (forces.py)."""
+    total = 0.0
+    for blk in range(nseg.shape[0]):
+        s0 = iptr[blk * BALL_BLOCK]
+        for q in range(nseg[blk, 0]):
+            p = alist[s0 + q]
+            i = pair_i[p]
+            j = pair_j[p]
+            total += pair_dashpot_power(
+                bs[j, 0] - bs[i, 0], bs[j, 1] - bs[i, 1], bs[j, 2] - bs[i, 2], bs[i, BS_R],
+                bs[j, BS_R], bs[i, BS_M], bs[j, BS_M], bs[i, 3], bs[i, 4], bs[i, 5], bs[i, 6],
+                bs[i, 7], bs[i, 8], bs[j, 3], bs[j, 4], bs[j, 5], bs[j, 6], bs[j, 7], bs[j, 8],
+                pair_shear[p, 0], pair_shear[p, 1], pair_shear[p, 2], pair_bonded[p], lp, fric,
+                dp_mode, tenf, shearf, shear_limited, dt)
+    if walls:
+        for c in range(wc_ball.shape[0]):
+            if wout[c, 3] == 0.0:
+                continue
+            b = wc_ball[c]
+            w = bw_w[c]
+            r = bs[b, BS_R]
+            overlap, nx, ny, nz = wall_contact(
+                wkind[w], wpoint[w, 0], wpoint[w, 1], wpoint[w, 2], wdir[w, 0], wdir[w, 1],
+                wdir[w, 2], wradius[w], wextent[w, 0], wextent[w, 1], bs[b, 0], bs[b, 1],
+                bs[b, 2], r)
+            total += wall_dashpot_power(overlap, nx, ny, nz, r, bs[b, 3], bs[b, 4], bs[b, 5],
+                                        bs[b, 6], bs[b, 7], bs[b, 8], wvel[w, 0], wvel[w, 1],
+                                        wvel[w, 2], wk[c, 0], wk[c, 1], wk[c, 2], wk[c, 3],
+                                        wfric[w], dp_mode, dt)
+    return total
+
+
+@njit(cache=True, nogil=True)
+def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed, body, offset,
+                   bpos, bvel, bquat, bangmom, bmass, binertia, wkind, wpoint, wdir, wradius,
+                   wextent, wvel, wmass, wactive, wfric, wforce, wshear, pair_i, pair_j,
+                   pair_shear, pair_fn, pair_bonded, pos_ref, wpoint_ref, half_skin2, lp, iptr,
+                   inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
+                   wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, fric, dp_mode, tenf, shearf,
+                   shear_limited, gravity, local_damping, dt, mof, energy, err):
+    """Run up to n cycles on the calling thread; returns (cycles done, NEED_*)."""
+    nb = pos.shape[0]
+    nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK
+    acc[:] = 0.0                     # per ball: fx fy fz tx ty tz |F| (one cache line)
+    pe = np.zeros((nbb, 4))
+    be = np.zeros((nbb, 7))
+    pack_balls(pos, vel, angvel, radius, mass, inv, fixed, body, bs)
+    xlist = np.zeros(0, np.int64)
+    xbuf = np.zeros((0, NX))
+    wout = np.zeros((bw_w.shape[0], 4))
+    d2now = block_displacements(bs, pos_ref, bdisp)   # (balls may have been moved since)
+    if nl[2]:
+        classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr, alist,
+                 ilist, flist, fgap, bdisp, nseg)
+        nl[2] = 0
+    # the call opens its contacts (the walls': at their first step, as wout is 0)
+    energy[2] -= 0.25 * dt * contacts_dashpot_power(
+        pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp, fric, dp_mode, tenf,
+        shearf, shear_limited, wout, wc_ball, bw_w, wk, wkind, wpoint, wdir, wradius, wextent,
+        wvel, wfric, False, dt)
+    done = 0
+    need = NEED_NONE
+    for s in range(n):
+        final = s == n - 1
+        changes, d2max, ecode, e1, e2 = range_step(
+            0, nb, nb, final, d2now, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
+            nseg, alist, ilist, flist, fgap, bdisp, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
+            bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
+            bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
+            wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt,
+            mof)
+        if ecode != 0:
+            err[0] = ecode
+            err[1] = e1
+            err[2] = e2
+            if ecode == ERR_OVERLAP:
+                unpack_balls(bs, pos, vel, angvel)
+                return s, NEED_NONE
+        wsum = final or ecode != 0                 # the walls' forces (see finish_step)
+        need, d2now = finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos,
+                                  bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel,
+                                  force, torque, body, offset, pos_ref, wpoint, wvel, wmass,
+                                  wactive, wpoint_ref, gravity, local_damping, dt,
+                                  half_skin2, d2max, bs, bdisp, wsum)
+        if ecode != 0:
+            unpack_balls(bs, pos, vel, angvel)
+            return s, NEED_NONE
+        done = s + 1
+        if need != NEED_NONE:
+            break
+    if done > 0:
+        energy[2] += 0.25 * dt * contacts_dashpot_power(      # ... and closes them
+            pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp, fric, dp_mode,
+            tenf, shearf, shear_limited, wout, wc_ball, bw_w, wk, wkind, wpoint, wdir, wradius,
+            wextent, wvel, wfric, True, dt)
+        energy[1] = strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout,
+                                  wc_ball, bw_w, wk, wshear)
+    unpack_balls(bs, pos, vel, angvel)
+    return done, need
