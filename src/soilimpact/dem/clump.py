@@ -69,7 +69,8 @@ def mass_properties_voxel(centres_m, radii_m, voxel_m, mass_kg=None, density_kg_
     d = pts - centre
     r2 = (d * d).sum(axis=1)
     # each voxel also has its own inertia (a cube: dm * a^2 / 6 about each axis)
-    tensor = dm * (np.eye(3) * r2.sum() - d.T @ d) + np.eye(3) * dm * pts.shape[0] * voxel_m ** 2 / 6
+    tensor = (dm * (np.eye(3) * r2.sum() - d.T @ d)
+              + np.eye(3) * dm * pts.shape[0] * voxel_m ** 2 / 6)
     return float(mass_kg), centre, tensor, vol
 
 

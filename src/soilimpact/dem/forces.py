@@ -28,8 +28,7 @@ import math
 
 from numba import njit
 
-from .contact import (ball_ball_stiffness, ball_wall_stiffness, dashpot_coefficients,
-                      linear_cbond)
+from .contact import ball_ball_stiffness, ball_wall_stiffness, dashpot_coefficients, linear_cbond
 from .walls import wall_contact
 
 ERR_OVERLAP = 1

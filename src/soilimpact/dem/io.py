@@ -86,7 +86,8 @@ def _open_checked(path):
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
-        raise StateFileError(f"{path}: not a readable HDF5 file (truncated or foreign?): {exc}")
+        raise StateFileError(
+            f"{path}: not a readable HDF5 file (truncated or foreign?): {exc}") from exc
     if f.attrs.get("format") != FORMAT or "complete" not in f.attrs:
         f.close()
         raise StateFileError(f"{path}: not a complete {FORMAT} file (foreign or truncated)")

@@ -31,48 +31,53 @@ def _f(*shape):
     return np.zeros(shape, dtype=np.float64)
 
 
+def _zeros(*shape, dtype=np.float64):
+    """A dataclass field whose default is a new array of zeros of that shape."""
+    return field(default_factory=lambda: np.zeros(shape, dtype))
+
+
 @dataclass
 class Model:
     # balls (N)
-    pos_m: np.ndarray = field(default_factory=lambda: _f(0, 3))
-    vel_m_s: np.ndarray = field(default_factory=lambda: _f(0, 3))
-    angvel_rad_s: np.ndarray = field(default_factory=lambda: _f(0, 3))
-    radius_m: np.ndarray = field(default_factory=lambda: _f(0))
-    mass_kg: np.ndarray = field(default_factory=lambda: _f(0))
-    inertia_kg_m2: np.ndarray = field(default_factory=lambda: _f(0))
-    fixed: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))    # 1: velocity and spin held
-    body: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))    # clump index, -1 free
-    offset_body_m: np.ndarray = field(default_factory=lambda: _f(0, 3))        # pebble offset, body frame
-    ball_id: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64)) # stable id (output)
+    pos_m: np.ndarray = _zeros(0, 3)
+    vel_m_s: np.ndarray = _zeros(0, 3)
+    angvel_rad_s: np.ndarray = _zeros(0, 3)
+    radius_m: np.ndarray = _zeros(0)
+    mass_kg: np.ndarray = _zeros(0)
+    inertia_kg_m2: np.ndarray = _zeros(0)
+    fixed: np.ndarray = _zeros(0, dtype=np.uint8)    # 1: velocity and spin held
+    body: np.ndarray = _zeros(0, dtype=np.int64)     # clump index, -1 free
+    offset_body_m: np.ndarray = _zeros(0, 3)         # pebble offset, body frame
+    ball_id: np.ndarray = _zeros(0, dtype=np.int64)  # stable id (output)
     # clumps (B)
-    bpos_m: np.ndarray = field(default_factory=lambda: _f(0, 3))
-    bvel_m_s: np.ndarray = field(default_factory=lambda: _f(0, 3))
-    bquat: np.ndarray = field(default_factory=lambda: _f(0, 4))                # w, x, y, z body->space
-    bangmom_kg_m2_s: np.ndarray = field(default_factory=lambda: _f(0, 3))      # space frame
-    bmass_kg: np.ndarray = field(default_factory=lambda: _f(0))
-    binertia_kg_m2: np.ndarray = field(default_factory=lambda: _f(0, 3))       # principal, body frame
+    bpos_m: np.ndarray = _zeros(0, 3)
+    bvel_m_s: np.ndarray = _zeros(0, 3)
+    bquat: np.ndarray = _zeros(0, 4)                 # w, x, y, z body->space
+    bangmom_kg_m2_s: np.ndarray = _zeros(0, 3)       # space frame
+    bmass_kg: np.ndarray = _zeros(0)
+    binertia_kg_m2: np.ndarray = _zeros(0, 3)        # principal, body frame
     # walls (W)
-    wkind: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    wpoint_m: np.ndarray = field(default_factory=lambda: _f(0, 3))
-    wdir: np.ndarray = field(default_factory=lambda: _f(0, 3))                  # plane normal / axis
-    wradius_m: np.ndarray = field(default_factory=lambda: _f(0))                # cylinder / disc radius
-    wextent_m: np.ndarray = field(default_factory=lambda: _f(0, 2))             # axial range (cylinder)
-    wvel_m_s: np.ndarray = field(default_factory=lambda: _f(0, 3))
-    wmass_kg: np.ndarray = field(default_factory=lambda: _f(0))                 # 0: prescribed velocity
-    wactive: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
-    wfric: np.ndarray = field(default_factory=lambda: _f(0))
-    wforce_N: np.ndarray = field(default_factory=lambda: _f(0, 3))              # force of balls on wall
-    wshear_N: np.ndarray = field(default_factory=lambda: _f(0, 0, 3))           # (N, W, 3) history
+    wkind: np.ndarray = _zeros(0, dtype=np.int64)
+    wpoint_m: np.ndarray = _zeros(0, 3)
+    wdir: np.ndarray = _zeros(0, 3)                  # plane normal / axis
+    wradius_m: np.ndarray = _zeros(0)                # cylinder / disc radius
+    wextent_m: np.ndarray = _zeros(0, 2)             # axial range (cylinder)
+    wvel_m_s: np.ndarray = _zeros(0, 3)
+    wmass_kg: np.ndarray = _zeros(0)                 # 0: prescribed velocity
+    wactive: np.ndarray = _zeros(0, dtype=np.uint8)
+    wfric: np.ndarray = _zeros(0)
+    wforce_N: np.ndarray = _zeros(0, 3)              # force of balls on wall
+    wshear_N: np.ndarray = _zeros(0, 0, 3)           # (N, W, 3) history
     # ball-ball contacts (P), sorted by (i, j), i < j; rebuilt by neighbours.py
-    pair_i: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    pair_j: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    pair_shear_N: np.ndarray = field(default_factory=lambda: _f(0, 3))
-    pair_fn_N: np.ndarray = field(default_factory=lambda: _f(0))               # linear normal force
-    pair_bonded: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint8))
-    pos_ref_m: np.ndarray = field(default_factory=lambda: _f(0, 3))            # positions at last build
+    pair_i: np.ndarray = _zeros(0, dtype=np.int64)
+    pair_j: np.ndarray = _zeros(0, dtype=np.int64)
+    pair_shear_N: np.ndarray = _zeros(0, 3)
+    pair_fn_N: np.ndarray = _zeros(0)                # linear normal force
+    pair_bonded: np.ndarray = _zeros(0, dtype=np.uint8)
+    pos_ref_m: np.ndarray = _zeros(0, 3)             # positions at last build
     # scratch, recomputed each step
-    force_N: np.ndarray = field(default_factory=lambda: _f(0, 3))
-    torque_N_m: np.ndarray = field(default_factory=lambda: _f(0, 3))
+    force_N: np.ndarray = _zeros(0, 3)
+    torque_N_m: np.ndarray = _zeros(0, 3)
     # clock
     time_s: float = 0.0
     step: int = 0
@@ -186,7 +191,8 @@ class Model:
                               mass_kg, fric)
 
     def add_cylinder(self, point_m, axis, radius_m, extent_m, velocity_m_s=(0, 0, 0), fric=0.0):
-        """Inside of a cylinder; ``extent_m`` = (lo, hi) of the axial coordinate from ``point_m``."""
+        """Inside of a cylinder; ``extent_m`` = (lo, hi) of the axial coordinate from
+        ``point_m``."""
         return self._add_wall(WALL_CYLINDER, point_m, axis, radius_m, extent_m, velocity_m_s,
                               0.0, fric)
 
