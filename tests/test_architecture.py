@@ -7,7 +7,7 @@
 - No import cycle among the package's modules (imports inside functions included: a
   deferred import that closes a cycle is still a cycle in the design).
 - Imports sit at module top; one inside a function says why on its line (``# deferred``).
-- No module outside the engine (``dem/``) is longer than MAX_LINES lines.
+- No module is longer than MAX_LINES lines.
 - Every ``soilimpact`` module that the workflow, the tools, the benchmarks and the tests
   import exists (they may import any layer).
 
@@ -202,8 +202,8 @@ def test_imports_are_at_module_top_or_say_why():
                      "'# deferred: ...' comment):\n  " + "\n  ".join(sorted(set(bad))))
 
 
-def test_no_module_outside_the_engine_is_too_long():
-    long = {f"{p.relative_to(REPO)}": n for name, p in MODULES.items() if layer(name) != "dem"
+def test_no_module_is_too_long():
+    long = {f"{p.relative_to(REPO)}": n for name, p in MODULES.items()
             for n in [len(p.read_text(encoding="utf-8").splitlines())] if n > MAX_LINES}
     assert not long, f"modules over {MAX_LINES} lines: {long}"
 

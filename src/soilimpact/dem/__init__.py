@@ -1,10 +1,13 @@
 """The soil-impact DEM engine: PFC3D's linear contact bond model on numba kernels.
 
 Layout (one idea per module): state (arrays), ordering (the balls' order in memory),
-neighbours (cell + Verlet lists), contact (the law at one contact), walls (wall
-geometry), forces (the contact loops), clump (rigid bodies), integrate (law of motion,
-time step), energy (bookkeeping), engine (the cycle and its orchestration), io (HDF5
-state and checkpoints).
+neighbours (cell + Verlet lists), contact (the law at one contact, its one definition),
+walls (wall geometry), forces (the reference contact loops), clump (rigid bodies),
+integrate (law of motion, time step, density scaling), energy (bookkeeping); the fast
+kernels: contact_lists (per-rebuild data), batches (the law over batches), sweep (one
+cycle over a range of balls), serial and parallel (the cycles on one or more threads),
+intrinsics (LLVM); engine (the cycle and its orchestration), io (HDF5 state and
+checkpoints).
 """
 from ._numba_cache import key_numba_cache
 
