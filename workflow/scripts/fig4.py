@@ -1,4 +1,4 @@
-# Rule fig4: the deformed column at each velocity (slice through the axis), at the
+# Rule fig4: the deformed column at each velocity (a side projection), at the
 # impactor's zero-velocity instant and in the residual state, from run.h5.
 from soilimpact.analysis.results import load_metrics
 from soilimpact.outputs.figures.fig4_shapes import plot_fig4, read_state

@@ -1,9 +1,10 @@
 """Fig. 4 of the paper from the DEM: the deformed column at each velocity.
 
-``plot_fig4``: a thin slice through the axis (the cut of every ball by the plane y = 0),
-equal aspect and one scale in every panel, at the impactor's zero-velocity instant (top
-row) and in the residual state (bottom row), coloured by displacement, with the initial
-outline, the impactor and the measured diameter profile d(z). The column-drawing helpers
+``plot_fig4``: every grain projected on the x-z plane (a column swept flat leaves too few
+grains in a slice through the axis to be seen), equal aspect and one scale in every
+panel, at the impactor's zero-velocity instant (top row) and in the residual state
+(bottom row), coloured by displacement, with the initial outline, the impactor and the
+measured diameter profile d(z) where that measure is defined. The column-drawing helpers
 (``column_frame``, ``draw_balls``, ``draw_outline``, ...) are the animation's too.
 """
 
@@ -32,6 +33,9 @@ MASS_IN_FRAME = 0.9
 MAX_PANEL_ASPECT = 2.5
 #: the frame's top above the initial column length L0
 TOP_MARGIN = 1.1
+#: grains are drawn at their true size, but no smaller than this fraction of the frame's
+#: width (a 2 mm grain in a 440 mm frame would be a pixel)
+MIN_DRAWN_FRACTION = 0.007
 
 
 def read_state(path, label: str) -> dict | None:
@@ -87,15 +91,13 @@ def outside_frame(state, half_mm, top_mm):
     return int(out.sum()), float(w[out].sum() / w.sum()) if w.sum() > 0 else 0.0
 
 
-def axial_slice(state, y_m=0.0):
-    """The cut of the column balls by the plane y = y_m: (x_mm, z_mm, cut diameter mm,
-    |displacement| mm) of every ball it crosses."""
+def side_projection(state):
+    """Every column ball projected on the plane y = 0, the farthest (largest y) first so
+    the nearer ones are drawn over them: (x_mm, z_mm, diameter mm, |displacement| mm)."""
     pos, r = state["pos_m"], state["radius_m"]
-    dy = pos[:, 1] - y_m
-    hit = np.abs(dy) < r
-    cut = 2e3 * np.sqrt(r[hit] ** 2 - dy[hit] ** 2)
-    disp = np.linalg.norm(state["displacement_m"][hit], axis=1) * 1e3
-    return pos[hit, 0] * 1e3, pos[hit, 2] * 1e3, cut, disp
+    order = np.argsort(-pos[:, 1], kind="stable")
+    disp = np.linalg.norm(state["displacement_m"][order], axis=1) * 1e3
+    return pos[order, 0] * 1e3, pos[order, 2] * 1e3, 2e3 * r[order], disp
 
 
 def draw_balls(ax, x, z, diameter, colours, norm, cmap=_CMAP):
@@ -132,6 +134,10 @@ def _profile_lines(ax, profile):
     return True
 
 
+#: each row's profile is drawn only where the measure it belongs to is defined (a column
+#: that broke up has no residual diameter: metrics.json says why)
+_PROFILE_MEASURE = {"mushroom_profile": "d0_over_d",
+                    "mushroom_profile_residual": "d0_over_d_residual"}
 _FIG4_ROWS = (("zero_velocity", "mushroom_profile",
                "(a) at the impactor's zero-velocity instant (end of loading)"),
               ("final", "mushroom_profile_residual", "(b) residual state (end of the run)"))
@@ -148,11 +154,13 @@ def plot_fig4(zero_velocity: Sequence[dict | None], residual: Sequence[dict | No
     top row at the impactor's zero-velocity instant, bottom row in the residual state.
 
     zero_velocity, residual: ``read_state`` of each run.h5 (None where absent), in the order
-    of metrics_list. Each panel: the cut of the column balls by the plane y = 0 through
-    the axis, balls coloured by |displacement| since the start of the impact (one scale);
-    dashed: the initial outline (d0 x L0); red: the measured profile ±d(z)/2 of that
-    state; grey: the impactor. Every panel has the frame of ``column_frame`` (equal
-    aspect, one scale); grains outside it are counted in the panel's title.
+    of metrics_list. Each panel: every column ball projected on the plane y = 0 through
+    the axis (``side_projection``; drawn no smaller than MIN_DRAWN_FRACTION of the
+    frame), coloured by |displacement| since the start of the impact (one scale); dashed:
+    the initial outline (d0 x L0); red: the measured profile ±d(z)/2 of that state where
+    its measure (d0/d) is defined; grey: the impactor. Every panel has the frame of
+    ``column_frame`` (equal aspect, one scale); grains outside it are counted in the
+    panel's title.
     """
     n = len(metrics_list)
     if len(zero_velocity) != n or len(residual) != n:
@@ -167,7 +175,7 @@ def plot_fig4(zero_velocity: Sequence[dict | None], residual: Sequence[dict | No
     half, top = column_frame(present, d0, L0)
     in_frame = []
     for s in present:
-        x, z, _, disp = axial_slice(s)
+        x, z, _, disp = side_projection(s)
         in_frame.append(disp[(np.abs(x) <= half) & (z <= top)])
     all_disp = np.concatenate(in_frame) if in_frame else np.zeros(1)
     all_disp = all_disp[np.isfinite(all_disp)]
@@ -184,6 +192,7 @@ def plot_fig4(zero_velocity: Sequence[dict | None], residual: Sequence[dict | No
     # (equal aspect: the same scale)
     *subs, legend_row = left.subfigures(3, 1, height_ratios=[ph + 0.85, ph + 0.85, 0.35])
     coll = None
+    drew_profile = False
     for (label, profile_key, row_title), states, sub in zip(_FIG4_ROWS, rows, subs):
         axes = sub.subplots(1, n, sharex=True, sharey=True, squeeze=False)[0]
         for k, (ax, state, m) in enumerate(zip(axes, states, metrics_list)):
@@ -198,8 +207,9 @@ def plot_fig4(zero_velocity: Sequence[dict | None], residual: Sequence[dict | No
             if state is None:
                 ax.set_title(f"v₀ = {v0:g} m/s\nno snapshot in run.h5\n", fontsize=8)
                 continue
-            x, z, cut, disp = axial_slice(state)
-            coll = draw_balls(ax, x, z, cut, disp, norm)
+            x, z, diam, disp = side_projection(state)
+            coll = draw_balls(ax, x, z, np.maximum(diam, MIN_DRAWN_FRACTION * 2 * half),
+                              disp, norm)
             if d0 is not None:
                 draw_outline(ax, d0, L0)
             imp = state.get("impactor")
@@ -207,7 +217,8 @@ def plot_fig4(zero_velocity: Sequence[dict | None], residual: Sequence[dict | No
                 draw_impactor(ax, imp["bottom_m"] * 1e3, imp["top_m"] * 1e3, imp["radius_m"] * 1e3)
             elif state.get("impactor_bottom_z_m") is not None:
                 ax.axhline(state["impactor_bottom_z_m"] * 1e3, color="0.3", lw=2)
-            _profile_lines(ax, m.get(profile_key))
+            if value(m, _PROFILE_MEASURE[profile_key]) is not None:
+                drew_profile = _profile_lines(ax, m.get(profile_key)) or drew_profile
             t_ms, since_contact = _time_ms(state, m)
             n_out, f_out = outside_frame(state, half, top)
             when = f"t = {t_ms:.2f} ms" + (" after contact" if since_contact else "")
@@ -223,11 +234,14 @@ def plot_fig4(zero_velocity: Sequence[dict | None], residual: Sequence[dict | No
         cbar.set_label("|displacement| since the start of the impact (mm)", fontsize=8)
         cbar.ax.tick_params(labelsize=7)
         cax.set_box_aspect(25)
-    handles = [Line2D([], [], color="k", ls="--", lw=0.8), Line2D([], [], color="C3", lw=1.3),
-               Patch(facecolor="0.72", edgecolor="0.25")]
-    legend_row.legend(handles, ["initial outline d₀ × L₀", "measured diameter profile ±d(z)/2",
-                                "impactor"], loc="center", ncol=3, fontsize=8, frameon=False)
-    fig.suptitle("Fig. 4 - the deformed soil column at each impact velocity (DEM): slice "
-                 "through the axis", fontsize=10)
+    entries = [(Line2D([], [], color="k", ls="--", lw=0.8), "initial outline d₀ × L₀"),
+               (Line2D([], [], color="C3", lw=1.3), "measured diameter profile ±d(z)/2"),
+               (Patch(facecolor="0.72", edgecolor="0.25"), "impactor")]
+    if not drew_profile:                     # no panel has one: no legend entry for it
+        del entries[1]
+    legend_row.legend(*zip(*entries), loc="center", ncol=len(entries), fontsize=8,
+                      frameon=False)
+    fig.suptitle("Fig. 4 - the deformed soil column at each impact velocity (DEM): every "
+                 "grain projected on a vertical plane through the axis", fontsize=10)
     save_figure(fig, png_path, pdf_path)
     return fig
