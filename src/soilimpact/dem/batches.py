@@ -37,41 +37,34 @@ FLAG_FALLBACK = 1.0     # not an unbonded contact with kn * overlap > 0: the ful
 
 
 @njit(cache=True, inline="always")
-def pair_constants(ri, rj, mi, mj, lp):
-    """kn, ks, cn, cs of a ball pair, by the expressions of forces.pair_forces.
-    lp = (emod, ks_over_kn, kn_const, ks_const, beta_n, beta_s, gamma_n)."""
-    kn, ks = ball_ball_stiffness(ri, rj, lp[0], lp[1], lp[2], lp[3])
+def pair_constants(ri, rj, mi, mj, law):
+    """kn, ks, cn, cs of a ball pair, by the expressions of forces.pair_forces (law: the
+    bundles.LawParams)."""
+    kn, ks = ball_ball_stiffness(ri, rj, law.emod, law.ks_over_kn, law.kn_const, law.ks_const)
     mc = mi * mj / (mi + mj)
-    cn, cs = dashpot_coefficients(mc, kn, ks, lp[4], lp[5], lp[6])
+    cn, cs = dashpot_coefficients(mc, kn, ks, law.beta_n, law.beta_s, law.gamma_n)
     return kn, ks, cn, cs
 
 
 @njit(cache=True)
-def pair_state_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx, vjy, vjz,
-                     wjx, wjy, wjz, fsx, fsy, fsz, bonded, lp, fric, dp_mode, tenf, shearf,
-                     shear_limited, dt):
+def pair_state_power(dx, dy, dz, ri, rj, mi, mj, vi, wi, vj, wj, fs, bonded, law, dt):
     """forces.pair_dashpot_power, out of line: a rare branch of the loops (inlined, its code
     made them slower)."""
-    return pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx,
-                              vjy, vjz, wjx, wjy, wjz, fsx, fsy, fsz, bonded, lp, fric, dp_mode,
-                              tenf, shearf, shear_limited, dt)
+    return pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vi, wi, vj, wj, fs, bonded, law, dt)
 
 
 @njit(cache=True)
-def pair_power_call(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx, vjy, vjz,
-                    wjx, wjy, wjz, lp, fric, dp_mode, tenf, shearf, shear_limited, dt):
+def pair_power_call(dx, dy, dz, ri, rj, mi, mj, vi, wi, vj, wj, law, dt):
     """pair_state_power of an unbonded pair without shear history (one that separated)."""
-    return pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx,
-                              vjy, vjz, wjx, wjy, wjz, 0.0, 0.0, 0.0, 0, lp, fric, dp_mode,
-                              tenf, shearf, shear_limited, dt)
+    return pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vi, wi, vj, wj, (0.0, 0.0, 0.0), 0,
+                              law, dt)
 
 
 @njit(cache=True)
-def wall_power_call(overlap, nx, ny, nz, r, vx, vy, vz, wx, wy, wz, wvx, wvy, wvz, kn, ks, cn,
-                    cs, fric, dp_mode, dt):
+def wall_power_call(overlap, nx, ny, nz, r, v, w, wv, kn, ks, cn, cs, fric, dp_mode, dt):
     """forces.wall_dashpot_power, out of line (as pair_power_call)."""
-    return wall_dashpot_power(overlap, nx, ny, nz, r, vx, vy, vz, wx, wy, wz, wvx, wvy, wvz,
-                              kn, ks, cn, cs, fric, dp_mode, dt)
+    return wall_dashpot_power(overlap, nx, ny, nz, r, v, w, wv, kn, ks, cn, cs, fric, dp_mode,
+                              dt)
 
 
 @njit(cache=True, error_model="numpy")
@@ -134,23 +127,23 @@ def du_batch(n, buf, shear_dashpot, dt):
 
 
 @njit(cache=True, error_model="numpy")
-def pair_constants_batch(n, buf, fric, lp):
+def pair_constants_batch(n, buf, law):
     """kn, ks, cn, cs and the friction of the n ball-ball contacts of a batch, from their
-    radii and masses in the buffer: ``pair_constants`` in a loop that vectorizes (lp's
-    entries read once, before it: the buffer's stores could otherwise alias them).
-    lp = (emod, ks_over_kn, kn_const, ks_const, beta_n, beta_s, gamma_n).
+    radii and masses in the buffer: ``pair_constants`` in a loop that vectorizes (the law's
+    parameters, bundles.LawParams, read into locals before it).
 
     With constant stiffnesses and no critical-damping dashpots (beta_n = beta_s = 0, the
     benchmark workloads' law) ``ball_ball_stiffness`` returns (kn_const, ks_const) and the
     terms 2 * 0 * sqrt(m_c k) of ``dashpot_coefficients`` are exactly +0: they are not
     formed, the same bits with two square roots and a division fewer per contact."""
-    emod = lp[0]
-    ks_over_kn = lp[1]
-    kn_const = lp[2]
-    ks_const = lp[3]
-    beta_n = lp[4]
-    beta_s = lp[5]
-    gamma_n = lp[6]
+    emod = law.emod
+    ks_over_kn = law.ks_over_kn
+    kn_const = law.kn_const
+    ks_const = law.ks_const
+    beta_n = law.beta_n
+    beta_s = law.beta_s
+    gamma_n = law.gamma_n
+    fric = law.fric
     if kn_const > 0.0 and beta_n == 0.0 and beta_s == 0.0:
         for k in range(n):
             mi = buf[R_MI * KS + k]
@@ -176,11 +169,11 @@ def pair_constants_batch(n, buf, fric, lp):
 
 
 @njit(cache=True, error_model="numpy")
-def pair_law_batch(n, buf, fric, dp_mode, dt, lp):
+def pair_law_batch(n, buf, law, dt):
     """``law_batch`` for ball-ball contacts: their constants first (``pair_constants_batch``,
     kept in the buffer for the fallback lanes)."""
-    pair_constants_batch(n, buf, fric, lp)
-    law_batch(n, buf, dp_mode, dt)
+    pair_constants_batch(n, buf, law)
+    law_batch(n, buf, law.dp_mode, dt)
 
 
 @njit(cache=True, error_model="numpy")

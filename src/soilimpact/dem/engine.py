@@ -20,6 +20,7 @@ from numba import njit
 
 from . import energy as en
 from . import parallel, serial
+from .bundles import Balls, Clumps, Control, Pairs, Scratch, Walls, law_params
 from .clump import bodies_kinetic_energy, integrate_bodies, place_pebbles
 from .contact_lists import BALL_BLOCK, NBS, prepare_pairs, prepare_walls
 from .forces import (
@@ -84,24 +85,31 @@ class ContactParams:
 
 
 @njit(cache=True)
-def advance(n, pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body,
-            offset, bpos, bvel, bquat, bangmom, bmass, binertia,
-            wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear,
-            pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos_ref, half_skin2,
-            emod, ks_over_kn, fric, beta_n, beta_s, dp_mode, tenf, shearf, shear_limited,
-            kn_const, ks_const, gamma_n, gravity, local_damping, dt, max_overlap_fraction,
-            energy, err):
-    """Run up to n cycles; returns (cycles done, rebuild needed)."""
-    lp = np.array([emod, ks_over_kn, kn_const, ks_const, beta_n, beta_s, gamma_n])
+def advance(n, balls, clumps, walls, pairs, law, control, energy, err):
+    """Run up to n cycles; returns (cycles done, rebuild needed). The bundles of bundles.py:
+    balls, clumps, walls, pairs (the Verlet list, int64), law (LawParams), control."""
+    pos = balls.pos
+    vel = balls.vel
+    angvel = balls.angvel
+    force = balls.force
+    torque = balls.torque
+    fmag = balls.fmag
+    pos_ref = balls.pos_ref
+    wforce = walls.force
+    pair_fn = pairs.fn
+    pair_bonded = pairs.bonded
+    gravity = control.gravity
+    local_damping = control.local_damping
+    dt = control.dt
+    max_overlap_fraction = control.max_overlap_fraction
+    half_skin2 = control.half_skin2
     # the contacts the law ran for at the last step (forces.py: the dashpot work): the
     # call opens those active at its start and closes those active at its end
-    ran = np.zeros(pair_i.shape[0], np.uint8)
-    for p in range(pair_i.shape[0]):
+    ran = np.zeros(pairs.i.shape[0], np.uint8)
+    for p in range(pairs.i.shape[0]):
         ran[p] = 1 if pair_fn[p] != 0.0 or pair_bonded[p] != 0 else 0
-    wfn = np.zeros((pos.shape[0], wkind.shape[0]))
-    energy[en.E_DASHPOT] -= 0.25 * dt * pairs_dashpot_power(
-        pair_i, pair_j, ran, pair_shear, pair_bonded, pos, vel, angvel, radius, mass, lp, fric,
-        dp_mode, tenf, shearf, shear_limited, dt)
+    wfn = np.zeros((pos.shape[0], walls.kind.shape[0]))
+    energy[en.E_DASHPOT] -= 0.25 * dt * pairs_dashpot_power(pairs, ran, balls, law, dt)
     done = n
     rebuild = False
     for s in range(n):
@@ -110,35 +118,27 @@ def advance(n, pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fix
         fmag[:] = 0.0
         wforce[:] = 0.0
         energy[en.E_STRAIN] = 0.0
-        pair_forces(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos, vel, angvel,
-                    radius, mass, inertia, fixed, force, torque, fmag, ran, lp, emod, ks_over_kn,
-                    fric, beta_n, beta_s, dp_mode, tenf, shearf, shear_limited, kn_const,
-                    ks_const, gamma_n, dt, max_overlap_fraction, energy, err)
+        pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err)
         if err[0] != 0:
             return s, False
-        wall_forces(wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric,
-                    wforce, wshear, pos, vel, angvel, radius, mass, inertia, fixed, force, torque,
-                    fmag, wfn, emod, ks_over_kn, beta_n, beta_s, dp_mode, kn_const, ks_const,
-                    gamma_n, dt, max_overlap_fraction, energy, err)
+        wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err)
         if err[0] != 0:
             return s, False
-        integrate_balls(pos, vel, angvel, force, torque, mass, inertia, fixed, body, gravity,
-                        local_damping, dt, energy, err)
+        integrate_balls(pos, vel, angvel, force, torque, balls.mass, balls.inertia, balls.fixed,
+                        balls.body, gravity, local_damping, dt, energy, err)
         if err[0] != 0:
             return s, False
-        integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel, force,
-                         torque, body, offset, gravity, local_damping, dt, energy)
-        integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt, energy)
+        integrate_bodies(clumps.bpos, clumps.bvel, clumps.bquat, clumps.bangmom, clumps.bmass,
+                         clumps.binertia, pos, vel, angvel, force, torque, balls.body,
+                         balls.offset, gravity, local_damping, dt, energy)
+        integrate_walls(walls.point, walls.vel, walls.mass, walls.active, wforce, gravity, dt,
+                        energy)
         if max_displacement2(pos, pos_ref) > half_skin2:
             done = s + 1
             rebuild = True
             break
-    energy[en.E_DASHPOT] += 0.25 * dt * (
-        pairs_dashpot_power(pair_i, pair_j, ran, pair_shear, pair_bonded, pos, vel, angvel,
-                            radius, mass, lp, fric, dp_mode, tenf, shearf, shear_limited, dt)
-        + walls_dashpot_power(wfn, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive,
-                              wfric, pos, vel, angvel, radius, mass, emod, ks_over_kn, beta_n,
-                              beta_s, dp_mode, kn_const, ks_const, gamma_n, dt))
+    energy[en.E_DASHPOT] += 0.25 * dt * (pairs_dashpot_power(pairs, ran, balls, law, dt)
+                                         + walls_dashpot_power(wfn, walls, balls, law, dt))
     return done, rebuild
 
 
@@ -279,7 +279,7 @@ class Simulation:
         """Per-pair constants, offsets and contact lists for the model's current pair list,
         then the wall candidates. Called after every rebuild and whenever their inputs
         changed (``_check_prepared``)."""
-        m, p = self.model, self.params
+        m = self.model
         n, npair = m.n_balls, m.pair_i.shape[0]
         nblk = (n + BALL_BLOCK - 1) // BALL_BLOCK
         # working arrays allocated by numpy (transparent huge pages: fewer TLB misses)
@@ -293,8 +293,6 @@ class Simulation:
                    "inertia": m.inertia_kg_m2.copy(), "pi": pi, "pj": pj, "iptr": iptr,
                    "inv": inv, "bs": np.empty((n, NBS)), "acc": np.zeros((n, 8)),
                    "lbuf": np.empty(npair, np.uint32), "nwbuf": np.empty(npair, np.uint32),
-                   "lp": np.array([p.emod_Pa, p.ks_over_kn, p.kn_const_N_m, p.ks_const_N_m,
-                                   p.dp_nratio, p.dp_sratio, p.gamma_n_per_s], np.float64),
                    # contact lists per block of balls, sorted into touching / apart / far
                    # apart at the next cycle (nl[2] = 1); nseg: per block, their lengths
                    # and how far ahead the sweep prefetches (contact_lists.classify)
@@ -315,9 +313,12 @@ class Simulation:
             m.pos_m, m.radius_m, m.mass_kg, m.wshear_N, 2.0 * self.skin_m, p.emod_Pa,
             p.ks_over_kn, p.dp_nratio, p.dp_sratio, p.kn_const_N_m, p.ks_const_N_m,
             p.gamma_n_per_s)
-        self._k.update(bw_ptr=bw_ptr, bw_w=bw_w, wk=wk, wc_ptr=wc_ptr, wc_idx=wc_idx,
-                       wc_ball=wc_ball, wall_key=tuple(a.copy() for a in self._wall_key()),
-                       wpoint_ref=m.wpoint_m.copy(), wshear=m.wshear_N)
+        k = self._k
+        k.update(bw_ptr=bw_ptr, bw_w=bw_w, wk=wk, wc_ptr=wc_ptr, wc_idx=wc_idx, wc_ball=wc_ball,
+                 wall_key=tuple(a.copy() for a in self._wall_key()),
+                 wpoint_ref=m.wpoint_m.copy(), wshear=m.wshear_N)
+        # the kernels' bundle of these arrays (bundles.Scratch), filled in place by them
+        k["scratch"] = Scratch(**{f: k[f] for f in Scratch._fields})
         self.n_wall_rebuilds += 1
 
     def _check_prepared(self):
@@ -359,27 +360,32 @@ class Simulation:
         self.dt_s = min(self.timestep_safety * dt, t_c / self.steps_per_contact)
 
     # ---------------------------------------------------------------- stepping
+    def _bundles(self, pair_i, pair_j):
+        """The model's state, the law and the controls as the kernels' bundles (bundles.py;
+        the pair list's indices as given): built at every call, so that arrays the model
+        was given since, and parameters changed since, are the ones the kernels see."""
+        m, p = self.model, self.params
+        balls = Balls(m.pos_m, m.vel_m_s, m.angvel_rad_s, m.force_N, m.torque_N_m, self.fmag,
+                      m.radius_m, m.mass_kg, m.inertia_kg_m2, m.fixed, m.body, m.offset_body_m,
+                      m.pos_ref_m)
+        clumps = Clumps(m.bpos_m, m.bvel_m_s, m.bquat, m.bangmom_kg_m2_s, m.bmass_kg,
+                        m.binertia_kg_m2)
+        walls = Walls(m.wkind, m.wpoint_m, m.wdir, m.wradius_m, m.wextent_m, m.wvel_m_s,
+                      m.wmass_kg, m.wactive, m.wfric, m.wforce_N, m.wshear_N)
+        pairs = Pairs(pair_i, pair_j, m.pair_shear_N, m.pair_fn_N, m.pair_bonded)
+        control = Control(self.gravity, float(self.local_damping), float(self.dt_s),
+                          float(self.max_overlap_fraction), float((0.5 * self.skin_m) ** 2))
+        return balls, clumps, walls, pairs, law_params(p), control
+
     def _advance(self, n):
         """Up to n cycles in the kernels; returns (cycles done, serial.NEED_*)."""
         self._check_prepared()
-        m, p, k = self.model, self.params, self._k
+        m, k = self.model, self._k
         if self.fmag.shape[0] != m.n_balls:
             self.fmag = np.zeros(m.n_balls)
-        args = (
-            n, m.pos_m, m.vel_m_s, m.angvel_rad_s, m.force_N, m.torque_N_m, self.fmag,
-            m.radius_m, m.mass_kg, m.fixed, m.body, m.offset_body_m,
-            m.bpos_m, m.bvel_m_s, m.bquat, m.bangmom_kg_m2_s, m.bmass_kg, m.binertia_kg_m2,
-            m.wkind, m.wpoint_m, m.wdir, m.wradius_m, m.wextent_m, m.wvel_m_s, m.wmass_kg,
-            m.wactive, m.wfric, m.wforce_N, m.wshear_N,
-            k["pi"], k["pj"], m.pair_shear_N, m.pair_fn_N, m.pair_bonded, m.pos_ref_m,
-            k["wpoint_ref"], (0.5 * self.skin_m) ** 2, k["lp"], k["iptr"], k["inv"],
-            k["nseg"], k["alist"], k["ilist"], k["flist"], k["fgap"], k["bdisp"], k["nl"],
-            k["bw_ptr"], k["bw_w"], k["wk"], k["wc_ptr"], k["wc_idx"], k["wc_ball"], k["bs"],
-            k["acc"], k["lbuf"], k["nwbuf"], k["gbuf"],
-            float(p.fric), int(p.dp_mode),
-            float(p.cb_tenf_N), float(p.cb_shearf_N), bool(p.shear_limited), self.gravity,
-            float(self.local_damping), float(self.dt_s), float(self.max_overlap_fraction),
-            self.energy, self.err)
+        balls, clumps, walls, pairs, law, control = self._bundles(k["pi"], k["pj"])
+        args = (n, balls, clumps, walls, pairs, k["scratch"], law, control, self.energy,
+                self.err)
         threads = max(1, int(self.threads))
         if threads > 1:
             # the balls are cut into `threads` ranges whatever numba's thread count (the
@@ -395,19 +401,8 @@ class Simulation:
 
     def _advance_reference(self, n):
         """Up to n cycles of the plain reference loop ``advance`` (for tests)."""
-        m, p = self.model, self.params
-        done, need = advance(
-            n, m.pos_m, m.vel_m_s, m.angvel_rad_s, m.force_N, m.torque_N_m, self.fmag,
-            m.radius_m, m.mass_kg, m.inertia_kg_m2, m.fixed, m.body, m.offset_body_m,
-            m.bpos_m, m.bvel_m_s, m.bquat, m.bangmom_kg_m2_s, m.bmass_kg, m.binertia_kg_m2,
-            m.wkind, m.wpoint_m, m.wdir, m.wradius_m, m.wextent_m, m.wvel_m_s, m.wmass_kg,
-            m.wactive, m.wfric, m.wforce_N, m.wshear_N,
-            m.pair_i, m.pair_j, m.pair_shear_N, m.pair_fn_N, m.pair_bonded, m.pos_ref_m,
-            (0.5 * self.skin_m) ** 2,
-            p.emod_Pa, p.ks_over_kn, p.fric, p.dp_nratio, p.dp_sratio, p.dp_mode, p.cb_tenf_N,
-            p.cb_shearf_N, p.shear_limited, p.kn_const_N_m, p.ks_const_N_m, p.gamma_n_per_s,
-            self.gravity, self.local_damping, self.dt_s,
-            self.max_overlap_fraction, self.energy, self.err)
+        m = self.model
+        done, need = advance(n, *self._bundles(m.pair_i, m.pair_j), self.energy, self.err)
         return done, NEED_REBUILD if need else NEED_NONE
 
     def cycle(self, n, reference=False):

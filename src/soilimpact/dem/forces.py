@@ -36,13 +36,16 @@ ERR_NONFINITE = 2
 
 
 @njit(cache=True, inline="always")
-def pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz, vjx, vjy,
-                       vjz, wjx, wjy, wjz, fsx, fsy, fsz, bonded, lp, fric, dp_mode, tenf,
-                       shearf, shear_limited, dt):
-    """-F_d . u of the law at a ball pair's state (j - i = d, spins w, stored shear force,
-    bond flag), touching or not: the dashpot's power at a contact's first or last step
-    (module docstring). lp = (emod, ks_over_kn, kn_const, ks_const, beta_n, beta_s,
-    gamma_n)."""
+def pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vi, wi, vj, wj, fs, bonded, law, dt):
+    """-F_d . u of the law at a ball pair's state (j - i = d; velocities vi, vj and spins
+    wi, wj, the stored shear force fs: 3-tuples; the bond flag), touching or not: the
+    dashpot's power at a contact's first or last step (module docstring). law: the
+    bundles.LawParams."""
+    vix, viy, viz = vi
+    wix, wiy, wiz = wi
+    vjx, vjy, vjz = vj
+    wjx, wjy, wjz = wj
+    fsx, fsy, fsz = fs
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     if d == 0.0:
         return 0.0
@@ -55,10 +58,11 @@ def pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vix, viy, viz, wix, wiy, wiz,
     vrx = (vjx - aj * (wjy * nz - wjz * ny)) - (vix + ai * (wiy * nz - wiz * ny))
     vry = (vjy - aj * (wjz * nx - wjx * nz)) - (viy + ai * (wiz * nx - wix * nz))
     vrz = (vjz - aj * (wjx * ny - wjy * nx)) - (viz + ai * (wix * ny - wiy * nx))
-    kn, ks = ball_ball_stiffness(ri, rj, lp[0], lp[1], lp[2], lp[3])
-    cn, cs = dashpot_coefficients(mi * mj / (mi + mj), kn, ks, lp[4], lp[5], lp[6])
+    kn, ks = ball_ball_stiffness(ri, rj, law.emod, law.ks_over_kn, law.kn_const, law.ks_const)
+    cn, cs = dashpot_coefficients(mi * mj / (mi + mj), kn, ks, law.beta_n, law.beta_s,
+                                  law.gamma_n)
     r = linear_cbond(nx, ny, nz, overlap, vrx, vry, vrz, fsx, fsy, fsz, bonded, kn, ks, cn,
-                     cs, fric, dp_mode, tenf, shearf, shear_limited, dt)
+                     cs, law.fric, law.dp_mode, law.tenf, law.shearf, law.shear_limited, dt)
     vn = vrx * nx + vry * ny + vrz * nz
     return -(r[4] * vn + r[5] * vrx + r[6] * vry + r[7] * vrz)
 
@@ -79,9 +83,12 @@ def dashpot_du_term(fx, fy, fz, nx, ny, nz, im, ir, cn, cs, dt):
 
 
 @njit(cache=True, inline="always")
-def wall_dashpot_power(overlap, nx, ny, nz, r, vx, vy, vz, wx, wy, wz, wvx, wvy, wvz, kn, ks,
-                       cn, cs, fric, dp_mode, dt):
-    """-F_d . u of the law at a ball-wall state, touching or not (as pair_dashpot_power)."""
+def wall_dashpot_power(overlap, nx, ny, nz, r, v, w, wv, kn, ks, cn, cs, fric, dp_mode, dt):
+    """-F_d . u of the law at a ball-wall state, touching or not (as pair_dashpot_power;
+    the ball's velocity v and spin w, the wall's velocity wv: 3-tuples)."""
+    vx, vy, vz = v
+    wx, wy, wz = w
+    wvx, wvy, wvz = wv
     a = r - 0.5 * overlap
     vrx = vx - a * (wy * nz - wz * ny) - wvx
     vry = vy - a * (wz * nx - wx * nz) - wvy
@@ -93,9 +100,18 @@ def wall_dashpot_power(overlap, nx, ny, nz, r, vx, vy, vz, wx, wy, wz, wvx, wvy,
 
 
 @njit(cache=True)
-def pairs_dashpot_power(pair_i, pair_j, sel, pair_shear, pair_bonded, pos, vel, angvel, radius,
-                        mass, lp, fric, dp_mode, tenf, shearf, shear_limited, dt):
-    """The sum of pair_dashpot_power over the pairs p with sel[p] != 0, at their state."""
+def pairs_dashpot_power(pairs, sel, balls, law, dt):
+    """The sum of pair_dashpot_power over the pairs p with sel[p] != 0, at their state
+    (bundles.Pairs, bundles.Balls)."""
+    pair_i = pairs.i
+    pair_j = pairs.j
+    pair_shear = pairs.shear
+    pair_bonded = pairs.bonded
+    pos = balls.pos
+    vel = balls.vel
+    angvel = balls.angvel
+    radius = balls.radius
+    mass = balls.mass
     total = 0.0
     for p in range(pair_i.shape[0]):
         if sel[p] == 0:
@@ -104,18 +120,39 @@ def pairs_dashpot_power(pair_i, pair_j, sel, pair_shear, pair_bonded, pos, vel, 
         j = pair_j[p]
         total += pair_dashpot_power(
             pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2], radius[i],
-            radius[j], mass[i], mass[j], vel[i, 0], vel[i, 1], vel[i, 2], angvel[i, 0],
-            angvel[i, 1], angvel[i, 2], vel[j, 0], vel[j, 1], vel[j, 2], angvel[j, 0],
-            angvel[j, 1], angvel[j, 2], pair_shear[p, 0], pair_shear[p, 1], pair_shear[p, 2],
-            pair_bonded[p], lp, fric, dp_mode, tenf, shearf, shear_limited, dt)
+            radius[j], mass[i], mass[j], (vel[i, 0], vel[i, 1], vel[i, 2]),
+            (angvel[i, 0], angvel[i, 1], angvel[i, 2]), (vel[j, 0], vel[j, 1], vel[j, 2]),
+            (angvel[j, 0], angvel[j, 1], angvel[j, 2]),
+            (pair_shear[p, 0], pair_shear[p, 1], pair_shear[p, 2]), pair_bonded[p], law, dt)
     return total
 
 
 @njit(cache=True)
-def walls_dashpot_power(wfn, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive,
-                        wfric, pos, vel, angvel, radius, mass, emod, ks_over_kn, beta_n, beta_s,
-                        dp_mode, kn_const, ks_const, gamma_n, dt):
-    """The sum of wall_dashpot_power over the ball-wall contacts with wfn != 0."""
+def walls_dashpot_power(wfn, walls, balls, law, dt):
+    """The sum of wall_dashpot_power over the ball-wall contacts with wfn != 0
+    (bundles.Walls, bundles.Balls)."""
+    wkind = walls.kind
+    wpoint = walls.point
+    wdir = walls.dir
+    wradius = walls.radius
+    wextent = walls.extent
+    wvel = walls.vel
+    wmass = walls.mass
+    wactive = walls.active
+    wfric = walls.fric
+    pos = balls.pos
+    vel = balls.vel
+    angvel = balls.angvel
+    radius = balls.radius
+    mass = balls.mass
+    emod = law.emod
+    ks_over_kn = law.ks_over_kn
+    kn_const = law.kn_const
+    ks_const = law.ks_const
+    beta_n = law.beta_n
+    beta_s = law.beta_s
+    gamma_n = law.gamma_n
+    dp_mode = law.dp_mode
     total = 0.0
     for w in range(wkind.shape[0]):
         if not wactive[w]:
@@ -131,21 +168,46 @@ def walls_dashpot_power(wfn, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
             kn, ks = ball_wall_stiffness(r, emod, ks_over_kn, kn_const, ks_const)
             mc = mass[i] if wmass[w] <= 0.0 else mass[i] * wmass[w] / (mass[i] + wmass[w])
             cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
-            total += wall_dashpot_power(overlap, nx, ny, nz, r, vel[i, 0], vel[i, 1], vel[i, 2],
-                                        angvel[i, 0], angvel[i, 1], angvel[i, 2], wvel[w, 0],
-                                        wvel[w, 1], wvel[w, 2], kn, ks, cn, cs, wfric[w],
-                                        dp_mode, dt)
+            total += wall_dashpot_power(overlap, nx, ny, nz, r,
+                                        (vel[i, 0], vel[i, 1], vel[i, 2]),
+                                        (angvel[i, 0], angvel[i, 1], angvel[i, 2]),
+                                        (wvel[w, 0], wvel[w, 1], wvel[w, 2]), kn, ks, cn, cs,
+                                        wfric[w], dp_mode, dt)
     return total
 
 
 @njit(cache=True)
-def pair_forces(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos, vel, angvel, radius,
-                mass, inertia, fixed, force, torque, fmag, ran, lp, emod, ks_over_kn, fric,
-                beta_n, beta_s,
-                dp_mode, tenf, shearf, shear_limited, kn_const, ks_const, gamma_n, dt,
-                max_overlap_fraction, energy, err):
-    """ran[p]: 1 where the law ran for pair p at the last step (the dashpot work's first and
-    last steps of a contact, module docstring); lp as pair_dashpot_power."""
+def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
+    """Every pair of the Verlet list (bundles.Pairs) on the balls (bundles.Balls), with the
+    law of ``law`` (bundles.LawParams). ran[p]: 1 where the law ran for pair p at the last
+    step (the dashpot work's first and last steps of a contact, module docstring)."""
+    pair_i = pairs.i
+    pair_j = pairs.j
+    pair_shear = pairs.shear
+    pair_fn = pairs.fn
+    pair_bonded = pairs.bonded
+    pos = balls.pos
+    vel = balls.vel
+    angvel = balls.angvel
+    radius = balls.radius
+    mass = balls.mass
+    inertia = balls.inertia
+    fixed = balls.fixed
+    force = balls.force
+    torque = balls.torque
+    fmag = balls.fmag
+    emod = law.emod
+    ks_over_kn = law.ks_over_kn
+    kn_const = law.kn_const
+    ks_const = law.ks_const
+    beta_n = law.beta_n
+    beta_s = law.beta_s
+    gamma_n = law.gamma_n
+    fric = law.fric
+    dp_mode = law.dp_mode
+    tenf = law.tenf
+    shearf = law.shearf
+    shear_limited = law.shear_limited
     strain = 0.0
     dash = 0.0
     slip = 0.0
@@ -164,10 +226,10 @@ def pair_forces(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos, vel, angv
         if bonded == 0 and d2 >= rsum * rsum:
             if ran[p]:                             # its last step was the one before
                 dash += 0.25 * dt * pair_dashpot_power(
-                    dx, dy, dz, ri, rj, mass[i], mass[j], vel[i, 0], vel[i, 1], vel[i, 2],
-                    angvel[i, 0], angvel[i, 1], angvel[i, 2], vel[j, 0], vel[j, 1], vel[j, 2],
-                    angvel[j, 0], angvel[j, 1], angvel[j, 2], 0.0, 0.0, 0.0, 0, lp, fric,
-                    dp_mode, tenf, shearf, shear_limited, dt)
+                    dx, dy, dz, ri, rj, mass[i], mass[j], (vel[i, 0], vel[i, 1], vel[i, 2]),
+                    (angvel[i, 0], angvel[i, 1], angvel[i, 2]),
+                    (vel[j, 0], vel[j, 1], vel[j, 2]),
+                    (angvel[j, 0], angvel[j, 1], angvel[j, 2]), (0.0, 0.0, 0.0), 0, law, dt)
                 ran[p] = 0
             pair_shear[p, 0] = 0.0                 # contact gone: history forgotten
             pair_shear[p, 1] = 0.0
@@ -248,12 +310,40 @@ def pair_forces(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos, vel, angv
 
 
 @njit(cache=True)
-def wall_forces(wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce,
-                wshear, pos, vel, angvel, radius, mass, inertia, fixed, force, torque, fmag, wfn,
-                emod, ks_over_kn, beta_n, beta_s, dp_mode, kn_const, ks_const, gamma_n, dt,
-                max_overlap_fraction, energy, err):
-    """wfn[i, w]: the linear normal force of ball i on wall w at the last step, 0 when apart
-    (the dashpot work's first and last steps of a contact, module docstring)."""
+def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
+    """Every ball against every active wall (bundles.Walls, bundles.Balls, the law of
+    bundles.LawParams). wfn[i, w]: the linear normal force of ball i on wall w at the last
+    step, 0 when apart (the dashpot work's first and last steps of a contact, module
+    docstring)."""
+    wkind = walls.kind
+    wpoint = walls.point
+    wdir = walls.dir
+    wradius = walls.radius
+    wextent = walls.extent
+    wvel = walls.vel
+    wmass = walls.mass
+    wactive = walls.active
+    wfric = walls.fric
+    wforce = walls.force
+    wshear = walls.shear
+    pos = balls.pos
+    vel = balls.vel
+    angvel = balls.angvel
+    radius = balls.radius
+    mass = balls.mass
+    inertia = balls.inertia
+    fixed = balls.fixed
+    force = balls.force
+    torque = balls.torque
+    fmag = balls.fmag
+    emod = law.emod
+    ks_over_kn = law.ks_over_kn
+    kn_const = law.kn_const
+    ks_const = law.ks_const
+    beta_n = law.beta_n
+    beta_s = law.beta_s
+    gamma_n = law.gamma_n
+    dp_mode = law.dp_mode
     strain = 0.0
     dash = 0.0
     slip = 0.0
@@ -275,9 +365,10 @@ def wall_forces(wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfr
                                                                                + wmass[w])
                     cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
                     dash += 0.25 * dt * wall_dashpot_power(
-                        overlap, nx, ny, nz, r, vel[i, 0], vel[i, 1], vel[i, 2], angvel[i, 0],
-                        angvel[i, 1], angvel[i, 2], wvel[w, 0], wvel[w, 1], wvel[w, 2], kn, ks,
-                        cn, cs, wfric[w], dp_mode, dt)
+                        overlap, nx, ny, nz, r, (vel[i, 0], vel[i, 1], vel[i, 2]),
+                        (angvel[i, 0], angvel[i, 1], angvel[i, 2]),
+                        (wvel[w, 0], wvel[w, 1], wvel[w, 2]), kn, ks, cn, cs, wfric[w],
+                        dp_mode, dt)
                     wfn[i, w] = 0.0
                 wshear[i, w, 0] = 0.0
                 wshear[i, w, 1] = 0.0

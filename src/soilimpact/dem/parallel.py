@@ -21,6 +21,7 @@ than one thread (a vCPU taken by another process; see PROBE_SERIAL).
 import numpy as np
 from numba import njit, prange
 
+from .bundles import Window
 from .contact_lists import BALL_BLOCK, block_displacements, classify, pack_balls, unpack_balls
 from .forces import ERR_OVERLAP
 from .intrinsics import atomic_add, atomic_cas, atomic_load, atomic_store, cpu_relax, cycle_counter
@@ -214,20 +215,21 @@ def claim(ctl, slot, stamp):
 
 
 @njit(cache=True)
-def ensure_group(g, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i, pair_j,
-                 pair_shear, pair_fn, pair_bonded, lp, bs, fric, dp_mode, tenf, shearf,
-                 shear_limited, dt, mof, acc, final):
+def ensure_group(g, stamp, win, pairs, law, bs, dt, mof, acc, final):
     """Cross group g of this cycle done when this returns: computed here if no thread has
-    claimed it yet, else waited for (its law never waits for anything)."""
+    claimed it yet, else waited for (its law never waits for anything). win: the window's
+    bundles.Window."""
+    nt = win.nt
+    ctl = win.ctl
+    xgptr = win.xgptr
     g0 = xgptr[g]
     g1 = xgptr[g + 1]
     if g1 <= g0:
         return
     if claim(ctl, C_RANGES + 8 * (nt + g), stamp):
-        bad = cross_group(xlist, xg, g0, g1, xbuf, pair_i, pair_j, pair_shear, pair_fn,
-                          pair_bonded, lp, bs, fric, dp_mode, tenf, shearf, shear_limited,
-                          dt, mof, acc, final)
-        xerr[g] = bad
+        bad = cross_group(win.xlist, win.xg, g0, g1, win.xbuf, pairs, law, bs, dt, mof, acc,
+                          final)
+        win.xerr[g] = bad
         if bad >= 0:
             atomic_store(ctl, C_ABORT, 1)
         atomic_store(ctl, C_RANGES + 8 * (2 * nt + g), stamp)
@@ -237,75 +239,74 @@ def ensure_group(g, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i, pair_j
 
 
 @njit(cache=True)
-def run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc, pair_i,
-              pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap,
-              bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
-              force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk,
-              wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric, wshear,
-              fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof):
+def run_range(t, stamp, slot, final, win, balls, walls, pairs, sc, law, control):
     """Range t of a cycle: its cross group first (the law of the pairs into its balls j,
     which precedes their own terms), then ``range_step`` over its balls up to the first
     block with a cross pair of its own (xbuf), the later ranges' groups, and the rest."""
     c0 = cycle_counter()
+    nt = win.nt
+    ctl = win.ctl
+    bounds = win.bounds
+    xlist = win.xlist
+    xbuf = win.xbuf
+    dnow = win.dnow
+    pe = win.pe
+    be = win.be
+    wout = win.wout
+    pair_i = pairs.i
+    bs = sc.bs
+    acc = sc.acc
+    dt = control.dt
+    mof = control.max_overlap_fraction
     lo = bounds[t]
     hi = bounds[t + 1]
     if t > 0:
-        ensure_group(t, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i, pair_j,
-                     pair_shear, pair_fn, pair_bonded, lp, bs, fric, dp_mode, tenf, shearf,
-                     shear_limited, dt, mof, acc, final)
+        ensure_group(t, stamp, win, pairs, law, bs, dt, mof, acc, final)
     d2max = 0.0
     ecode = 0
     e1 = 0
     e2 = 0
     if atomic_load(ctl, C_ABORT) == 0:
         xb = hi
-        x0 = np.searchsorted(xlist, iptr[lo])
+        x0 = np.searchsorted(xlist, sc.iptr[lo])
         if x0 < xlist.shape[0] and pair_i[xlist[x0]] < hi:
             xb = max(lo, (pair_i[xlist[x0]] // BALL_BLOCK) * BALL_BLOCK)
-        _, d2max, ecode, e1, e2 = range_step(
-            lo, xb, hi, final, dnow[0], pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
-            nseg, alist, ilist, flist, fgap, bdisp, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
-            bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
-            bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
-            wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt,
-            mof)
+        _, d2max, ecode, e1, e2 = range_step(lo, xb, hi, final, dnow[0], xlist, xbuf, pe, be,
+                                             wout, balls, walls, pairs, sc, law, control)
         if ecode != ERR_OVERLAP and xb < hi:
             for g in range(t + 1, nt):
-                ensure_group(g, stamp, nt, ctl, xlist, xg, xgptr, xerr, xbuf, pair_i,
-                             pair_j, pair_shear, pair_fn, pair_bonded, lp, bs, fric,
-                             dp_mode, tenf, shearf, shear_limited, dt, mof, acc, final)
+                ensure_group(g, stamp, win, pairs, law, bs, dt, mof, acc, final)
             if atomic_load(ctl, C_ABORT) == 0:
-                _, d2, ec2, f1, f2 = range_step(
-                    xb, hi, hi, final, dnow[0], pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
-                    lp, iptr, nseg, alist, ilist, flist, fgap, bdisp, lbuf, nwbuf, gbuf, xlist,
-                    xbuf, acc, pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass,
-                    inv, fixed, body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint,
-                    wdir, wradius, wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf,
-                    shearf, shear_limited, gravity, local_damping, dt, mof)
+                _, d2, ec2, f1, f2 = range_step(xb, hi, hi, final, dnow[0], xlist, xbuf, pe, be,
+                                                wout, balls, walls, pairs, sc, law, control)
                 d2max = max(d2max, d2)
                 if ecode == 0:
                     ecode = ec2
                     e1 = f1
                     e2 = f2
-    tres[t, 0] = ecode
-    tres[t, 1] = e1
-    tres[t, 2] = e2
-    td2[t] = d2max
-    tcyc[slot, t] = cycle_counter() - c0
+    win.tres[t, 0] = ecode
+    win.tres[t, 1] = e1
+    win.tres[t, 2] = e2
+    win.td2[t] = d2max
+    win.tcyc[slot, t] = cycle_counter() - c0
 
 
 @njit(cache=True)
-def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg,
-                 xgptr, xerr, tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos,
-                 bvel, bquat, bangmom, bmass, binertia, offset, wactive, wpoint_ref, half_skin2,
-                 pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist,
-                 flist, fgap, bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos,
-                 vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
-                 bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
-                 wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping,
-                 dt, mof):
+def finish_cycle(s, stamp, slot, final, win, err, energy, balls, clumps, walls, pairs, sc,
+                 control):
     """The serial end of cycle s (as the serial loop: errors, finish_step), then the next
     cycle opened or the window stopped."""
+    nt = win.nt
+    ctl = win.ctl
+    xerr = win.xerr
+    tres = win.tres
+    td2 = win.td2
+    tcyc = win.tcyc
+    tstep = win.tstep
+    dnow = win.dnow
+    med_ser = win.med_ser
+    pair_i = pairs.i
+    pair_j = pairs.j
     ecode = 0
     bad = -1
     for g in range(nt):
@@ -330,11 +331,8 @@ def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, c
         atomic_store(ctl, C_STOP, 1)
         return
     wsum = final or ecode != 0                     # the walls' forces (see finish_step)
-    need, dnow[0] = finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos,
-                                bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel,
-                                force, torque, body, offset, pos_ref, wpoint, wvel, wmass,
-                                wactive, wpoint_ref, gravity, local_damping, dt, half_skin2,
-                                d2max, bs, bdisp, wsum)
+    need, dnow[0] = finish_step(energy, win.pe, win.be, win.wout, d2max, wsum, balls, clumps,
+                                walls, sc, control)
     if ecode != 0:
         ctl[C_ECODE] = ecode
         atomic_store(ctl, C_STOP, 1)
@@ -356,7 +354,7 @@ def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, c
     if med_ser > 0.0 and tstep[slot] > 2.0 * med_ser:
         nslow += 1                                 # a parallel cycle slower than 2 serial
         ctl[C_NSLOW] = nslow
-    if need != NEED_NONE or done >= s1 or (every > 0 and nslow >= SLOW_ABORT):
+    if need != NEED_NONE or done >= win.s1 or (win.every > 0 and nslow >= SLOW_ABORT):
         ctl[C_NEED] = need
         atomic_store(ctl, C_STOP, 1)
     else:
@@ -365,17 +363,15 @@ def finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, c
 
 
 @njit(cache=True)
-def window_worker(me, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr, tres,
-                  td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos, bvel, bquat,
-                  bangmom, bmass, binertia, offset, wactive, wpoint_ref, half_skin2, pair_i,
-                  pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist,
-                  fgap, bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
-                  angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
-                  bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
-                  wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
-                  local_damping, dt, mof):
+def window_worker(me, win, err, energy, balls, clumps, walls, pairs, sc, law, control):
     """One thread's part of a window: each cycle, its own range, then any not yet taken."""
-    for s in range(s0, s1):
+    nt = win.nt
+    n = win.n
+    s0 = win.s0
+    wstart = win.wstart
+    ctl = win.ctl
+    tcyc = win.tcyc
+    for s in range(s0, win.s1):
         stamp = s - s0 + 1
         while atomic_load(ctl, C_OPEN) < stamp:
             if atomic_load(ctl, C_STOP) != 0:
@@ -389,62 +385,40 @@ def window_worker(me, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xg
                 t -= nt
             if not claim(ctl, C_RANGES + 8 * t, stamp):
                 continue
-            run_range(t, stamp, slot, final, nt, ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc,
-                      pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist,
-                      ilist, flist, fgap, bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
-                      bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
-                      pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-                      wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
-                      shear_limited, gravity, local_damping, dt, mof)
+            run_range(t, stamp, slot, final, win, balls, walls, pairs, sc, law, control)
             if atomic_add(ctl, C_NDONE, 1) == stamp * nt - 1:
-                finish_cycle(s, stamp, slot, final, nt, s0, s1, n, every, wstart, med_ser, ctl,
-                             bounds, xg, xgptr, xerr, tres, td2, tcyc, tstep, err, energy, wforce,
-                             wc_ptr, wc_idx, bpos, bvel, bquat, bangmom, bmass, binertia, offset,
-                             wactive, wpoint_ref, half_skin2, pair_i, pair_j, pair_shear, pair_fn,
-                             pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap, bdisp, dnow,
-                             lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
-                             force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr,
-                             bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel,
-                             wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited,
-                             gravity, local_damping, dt, mof)
+                finish_cycle(s, stamp, slot, final, win, err, energy, balls, clumps, walls,
+                             pairs, sc, control)
 
 
 @njit(cache=True, parallel=True)
-def window_parallel(nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr, tres, td2,
-                    tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos, bvel, bquat, bangmom,
-                    bmass, binertia, offset, wactive, wpoint_ref, half_skin2, pair_i, pair_j,
-                    pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap,
-                    bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel, angvel,
-                    force, torque, fmag, radius, mass, inv, fixed, body, pos_ref, bw_ptr, bw_w, wk,
-                    wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wfric,
-                    wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt,
-                    mof):
-    """The parallel region of a window: ``window_worker`` on each of the nt numba threads.
-    (A function of its own: ``advance_parallel`` re-cuts the ranges between windows, and
-    numba's parallel lowering does not allow arrays re-bound around a prange.)"""
+def window_parallel(win, err, energy, balls, clumps, walls, pairs, sc, law, control):
+    """The parallel region of a window: ``window_worker`` on each of the win.nt numba
+    threads. (A function of its own: ``advance_parallel`` re-cuts the ranges between
+    windows, and numba's parallel lowering does not allow arrays re-bound around a
+    prange.)"""
+    nt = win.nt
     for t in prange(nt):
-        window_worker(t, nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr, tres,
-                      td2, tcyc, tstep, err, energy, wforce, wc_ptr, wc_idx, bpos, bvel, bquat,
-                      bangmom, bmass, binertia, offset, wactive, wpoint_ref, half_skin2, pair_i,
-                      pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist,
-                      flist, fgap, bdisp, dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs,
-                      pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
-                      pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-                      wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf,
-                      shear_limited, gravity, local_damping, dt, mof)
+        window_worker(t, win, err, energy, balls, clumps, walls, pairs, sc, law, control)
 
 
 @njit(cache=True, nogil=True)
-def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, force, torque, fmag,
-                     radius, mass, fixed, body, offset, bpos, bvel, bquat, bangmom, bmass,
-                     binertia, wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric,
-                     wforce, wshear, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pos_ref,
-                     wpoint_ref, half_skin2, lp, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp,
-                     nl, bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf,
-                     fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt, mof,
-                     energy, err):
+def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, pairs, sc, law,
+                     control, energy, err):
     """``advance_serial`` on ``nthreads`` numba threads (ball ranges, see the module
-    docstring): the same bits for any thread count."""
+    docstring): the same bits for any thread count. The bundles as advance_serial's."""
+    pos = balls.pos
+    vel = balls.vel
+    angvel = balls.angvel
+    pos_ref = balls.pos_ref
+    pair_i = pairs.i
+    pair_j = pairs.j
+    iptr = sc.iptr
+    bw_ptr = sc.bw_ptr
+    bs = sc.bs
+    bdisp = sc.bdisp
+    nl = sc.nl
+    dt = control.dt
     nb = pos.shape[0]
     nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK
     bounds = thread_bounds(iptr, bw_ptr, nb, nthreads)
@@ -454,11 +428,11 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     xbuf = np.zeros((xlist.shape[0], NX))
     xerr = np.full(nt, -1, np.int64)
     ctl = np.zeros(ctl_size(nt), np.int64)
-    acc[:] = 0.0
+    sc.acc[:] = 0.0
     pe = np.zeros((nbb, 4))
     be = np.zeros((nbb, 7))
-    pack_balls(pos, vel, angvel, radius, mass, inv, fixed, body, bs)
-    wout = np.zeros((bw_w.shape[0], 4))
+    pack_balls(pos, vel, angvel, balls.radius, balls.mass, sc.inv, balls.fixed, balls.body, bs)
+    wout = np.zeros((sc.bw_w.shape[0], 4))
     # the largest squared displacement since the rebuild, at the start of each cycle
     # (finish_cycle writes it before it opens the next one)
     dnow = np.full(1, block_displacements(bs, pos_ref, bdisp))
@@ -468,13 +442,11 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     tstep = np.zeros(max(1, rebalance_every), np.int64)        # time of each cycle
     every = rebalance_every if nt > 1 else 0
     if nl[2]:
-        classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr, alist,
-                 ilist, flist, fgap, bdisp, nseg)
+        classify(pair_i, pair_j, pairs.shear, pairs.fn, pairs.bonded, bs, pos_ref, iptr,
+                 sc.alist, sc.ilist, sc.flist, sc.fgap, bdisp, sc.nseg)
         nl[2] = 0
     energy[2] -= 0.25 * dt * contacts_dashpot_power(      # (as advance_serial)
-        pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp, fric, dp_mode, tenf,
-        shearf, shear_limited, wout, wc_ball, bw_w, wk, wkind, wpoint, wdir, wradius, wextent,
-        wvel, wfric, False, dt)
+        pairs, sc, law, wout, walls, False, dt)
     xlist0 = np.zeros(0, np.int64)                 # (serial cycles: no cross pairs)
     xbuf0 = np.zeros((0, NX))
     # the schedule, carried from call to call in sched (see PROBE_SERIAL):
@@ -492,8 +464,8 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     s = 0
     while s < n:
         if nl[2]:
-            classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr, alist,
-                     ilist, flist, fgap, bdisp, nseg)
+            classify(pair_i, pair_j, pairs.shear, pairs.fn, pairs.bonded, bs, pos_ref, iptr,
+                     sc.alist, sc.ilist, sc.flist, sc.fgap, bdisp, sc.nseg)
             nl[2] = 0
         if par:
             # the rest of this window on the threads, in one parallel region
@@ -505,17 +477,9 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
             ctl[C_DONE] = s
             ctl[C_OPEN] = 1
             ctl[C_TSTART] = cycle_counter()
-            window_parallel(nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr,
-                            xerr, tres, td2, tcyc, tstep, err, energy, wforce, wc_ptr,
-                            wc_idx, bpos, bvel, bquat, bangmom, bmass, binertia, offset,
-                            wactive, wpoint_ref, half_skin2, pair_i, pair_j, pair_shear,
-                            pair_fn, pair_bonded, lp, iptr, nseg, alist, ilist, flist, fgap, bdisp,
-                            dnow, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be, bs, pos, vel,
-                            angvel,
-                            force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
-                            bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-                            wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf,
-                            shearf, shear_limited, gravity, local_damping, dt, mof)
+            win = Window(nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr,
+                         tres, td2, tcyc, tstep, dnow, xlist, xbuf, pe, be, wout)
+            window_parallel(win, err, energy, balls, clumps, walls, pairs, sc, law, control)
             nslow = ctl[C_NSLOW]
             st = ctl_stats(nt)
             for c in range(4):
@@ -532,12 +496,8 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
             final = s == n - 1
             nl[0] += 1
             changes, d2max, ecode, e1, e2 = range_step(
-                0, nb, nb, final, dnow[0], pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp,
-                iptr, nseg, alist, ilist, flist, fgap, bdisp, lbuf, nwbuf, gbuf, xlist0, xbuf0,
-                acc, pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed,
-                body, pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius,
-                wextent, wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited,
-                gravity, local_damping, dt, mof)
+                0, nb, nb, final, dnow[0], xlist0, xbuf0, pe, be, wout, balls, walls, pairs, sc,
+                law, control)
             if ecode != 0:
                 err[0] = ecode
                 err[1] = e1
@@ -546,11 +506,8 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
                     unpack_balls(bs, pos, vel, angvel)
                     return s, NEED_NONE
             wsum = final or ecode != 0             # the walls' forces (see finish_step)
-            need, dnow[0] = finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind,
-                                        bpos, bvel, bquat, bangmom, bmass, binertia, pos,
-                                        vel, angvel, force, torque, body, offset, pos_ref,
-                                        wpoint, wvel, wmass, wactive, wpoint_ref, gravity,
-                                        local_damping, dt, half_skin2, d2max, bs, bdisp, wsum)
+            need, dnow[0] = finish_step(energy, pe, be, wout, d2max, wsum, balls, clumps, walls,
+                                        sc, control)
             if ecode != 0:
                 unpack_balls(bs, pos, vel, angvel)
                 return s, NEED_NONE
@@ -614,11 +571,8 @@ def advance_parallel(nthreads, rebalance_every, sched, n, pos, vel, angvel, forc
     sched[5] = backoff
     sched[6] = probe
     if done > 0:
-        energy[2] += 0.25 * dt * contacts_dashpot_power(
-            pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp, fric, dp_mode,
-            tenf, shearf, shear_limited, wout, wc_ball, bw_w, wk, wkind, wpoint, wdir, wradius,
-            wextent, wvel, wfric, True, dt)
-        energy[1] = strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout,
-                                  wc_ball, bw_w, wk, wshear)
+        energy[2] += 0.25 * dt * contacts_dashpot_power(pairs, sc, law, wout, walls, True, dt)
+        energy[1] = strain_energy(pairs, balls.radius, law, wout, sc.wc_ball, sc.bw_w, sc.wk,
+                                  walls.shear)
     unpack_balls(bs, pos, vel, angvel)
     return done, need

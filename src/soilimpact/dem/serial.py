@@ -62,18 +62,34 @@ NEED_WALLS = 2          # some wall moved more than skin/2: wall candidates only
 
 
 @njit(cache=True)
-def finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel, bquat,
-                bangmom, bmass, binertia, pos, vel, angvel, force, torque, body, offset,
-                pos_ref, wpoint, wvel, wmass, wactive, wpoint_ref, gravity, local_damping, dt,
-                half_skin2, d2max, bs, bdisp, final):
+def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, control):
     """Energies over blocks in block order, the walls' forces and motion,
     the clumps. Returns (NEED_* for the cycle, the largest squared displacement of a ball
-    since the last rebuild: d2max, the balls', with the clumps' pebbles).
+    since the last rebuild: d2max, the balls', with the clumps' pebbles). The bundles of
+    bundles.py: balls, clumps, walls, sc (Scratch), control.
 
     The force on a wall is summed every cycle only for a wall with mass (its motion needs
     it); the others' are summed in the last cycle of a call (``final``), as nothing reads
     them before: a serial loop over all wall candidates (a few thousand in W1) saved per
     cycle."""
+    pos = balls.pos
+    vel = balls.vel
+    angvel = balls.angvel
+    body = balls.body
+    pos_ref = balls.pos_ref
+    wkind = walls.kind
+    wpoint = walls.point
+    wmass = walls.mass
+    wactive = walls.active
+    wforce = walls.force
+    wc_ptr = sc.wc_ptr
+    wc_idx = sc.wc_idx
+    wpoint_ref = sc.wpoint_ref
+    bs = sc.bs
+    bdisp = sc.bdisp
+    gravity = control.gravity
+    dt = control.dt
+    half_skin2 = control.half_skin2
     pd = 0.0
     ps = 0.0
     pb = 0.0
@@ -109,9 +125,10 @@ def finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel,
         wforce[w, 0] = sx
         wforce[w, 1] = sy
         wforce[w, 2] = sz
-    if bmass.shape[0] > 0:
-        integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel, force,
-                         torque, body, offset, gravity, local_damping, dt, energy)
+    if clumps.bmass.shape[0] > 0:
+        integrate_bodies(clumps.bpos, clumps.bvel, clumps.bquat, clumps.bangmom, clumps.bmass,
+                         clumps.binertia, pos, vel, angvel, balls.force, balls.torque, body,
+                         balls.offset, gravity, control.local_damping, dt, energy)
         for i in range(pos.shape[0]):
             if body[i] >= 0:
                 for k in range(3):
@@ -122,7 +139,7 @@ def finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel,
                 d2max = max(d2max, d2)
                 blk = i // BALL_BLOCK              # (the sweep left the pebbles out)
                 bdisp[blk] = max(bdisp[blk], math.sqrt(d2))
-    integrate_walls(wpoint, wvel, wmass, wactive, wforce, gravity, dt, energy)
+    integrate_walls(wpoint, walls.vel, wmass, wactive, wforce, gravity, dt, energy)
     if d2max > half_skin2:
         return NEED_REBUILD, d2max
     for w in range(wkind.shape[0]):
@@ -136,9 +153,17 @@ def finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos, bvel,
 
 
 @njit(cache=True)
-def strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout, wc_ball, bw_w, wk,
-                  wshear):
-    """Energy stored in the linear springs of all contacts (pairs, then walls)."""
+def strain_energy(pairs, radius, law, wout, wc_ball, bw_w, wk, wshear):
+    """Energy stored in the linear springs of all contacts (pairs, then walls; bundles.Pairs,
+    bundles.LawParams)."""
+    pair_i = pairs.i
+    pair_j = pairs.j
+    pair_fn = pairs.fn
+    pair_shear = pairs.shear
+    emod = law.emod
+    ks_over_kn = law.ks_over_kn
+    kn_const = law.kn_const
+    ks_const = law.ks_const
     total = 0.0
     npair = pair_fn.shape[0]
     for b0 in range(0, npair, 1024):
@@ -148,8 +173,8 @@ def strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout, wc_ball
             s2 = pair_shear[p, 0] ** 2 + pair_shear[p, 1] ** 2 + pair_shear[p, 2] ** 2
             if fn == 0.0 and s2 == 0.0:
                 continue
-            kn, ks = ball_ball_stiffness(radius[pair_i[p]], radius[pair_j[p]], lp[0], lp[1],
-                                         lp[2], lp[3])
+            kn, ks = ball_ball_stiffness(radius[pair_i[p]], radius[pair_j[p]], emod, ks_over_kn,
+                                         kn_const, ks_const)
             loc += 0.5 * fn * fn / kn + 0.5 * s2 / ks
         total += loc
     loc = 0.0
@@ -163,12 +188,29 @@ def strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout, wc_ball
 
 
 @njit(cache=True)
-def contacts_dashpot_power(pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp,
-                           fric, dp_mode, tenf, shearf, shear_limited, wout, wc_ball, bw_w, wk,
-                           wkind, wpoint, wdir, wradius, wextent, wvel, wfric, walls, dt):
-    """The dashpot power of the pairs in contact (alist) and, with ``walls``, of the wall
+def contacts_dashpot_power(pairs, sc, law, wout, walls, with_walls, dt):
+    """The dashpot power of the pairs in contact (alist) and, ``with_walls``, of the wall
     contacts of the last step (wout[:, 3] != 0), at the packed state: a call's opening and
-    closing quarters of the dashpot work (forces.py)."""
+    closing quarters of the dashpot work (forces.py). The bundles of bundles.py: pairs, sc
+    (Scratch), law, walls."""
+    pair_i = pairs.i
+    pair_j = pairs.j
+    pair_shear = pairs.shear
+    pair_bonded = pairs.bonded
+    iptr = sc.iptr
+    alist = sc.alist
+    nseg = sc.nseg
+    bs = sc.bs
+    wc_ball = sc.wc_ball
+    bw_w = sc.bw_w
+    wk = sc.wk
+    wkind = walls.kind
+    wpoint = walls.point
+    wdir = walls.dir
+    wradius = walls.radius
+    wextent = walls.extent
+    wvel = walls.vel
+    wfric = walls.fric
     total = 0.0
     for blk in range(nseg.shape[0]):
         s0 = iptr[blk * BALL_BLOCK]
@@ -178,11 +220,11 @@ def contacts_dashpot_power(pair_i, pair_j, pair_shear, pair_bonded, iptr, alist,
             j = pair_j[p]
             total += pair_dashpot_power(
                 bs[j, 0] - bs[i, 0], bs[j, 1] - bs[i, 1], bs[j, 2] - bs[i, 2], bs[i, BS_R],
-                bs[j, BS_R], bs[i, BS_M], bs[j, BS_M], bs[i, 3], bs[i, 4], bs[i, 5], bs[i, 6],
-                bs[i, 7], bs[i, 8], bs[j, 3], bs[j, 4], bs[j, 5], bs[j, 6], bs[j, 7], bs[j, 8],
-                pair_shear[p, 0], pair_shear[p, 1], pair_shear[p, 2], pair_bonded[p], lp, fric,
-                dp_mode, tenf, shearf, shear_limited, dt)
-    if walls:
+                bs[j, BS_R], bs[i, BS_M], bs[j, BS_M], (bs[i, 3], bs[i, 4], bs[i, 5]),
+                (bs[i, 6], bs[i, 7], bs[i, 8]), (bs[j, 3], bs[j, 4], bs[j, 5]),
+                (bs[j, 6], bs[j, 7], bs[j, 8]),
+                (pair_shear[p, 0], pair_shear[p, 1], pair_shear[p, 2]), pair_bonded[p], law, dt)
+    if with_walls:
         for c in range(wc_ball.shape[0]):
             if wout[c, 3] == 0.0:
                 continue
@@ -193,52 +235,48 @@ def contacts_dashpot_power(pair_i, pair_j, pair_shear, pair_bonded, iptr, alist,
                 wkind[w], wpoint[w, 0], wpoint[w, 1], wpoint[w, 2], wdir[w, 0], wdir[w, 1],
                 wdir[w, 2], wradius[w], wextent[w, 0], wextent[w, 1], bs[b, 0], bs[b, 1],
                 bs[b, 2], r)
-            total += wall_dashpot_power(overlap, nx, ny, nz, r, bs[b, 3], bs[b, 4], bs[b, 5],
-                                        bs[b, 6], bs[b, 7], bs[b, 8], wvel[w, 0], wvel[w, 1],
-                                        wvel[w, 2], wk[c, 0], wk[c, 1], wk[c, 2], wk[c, 3],
-                                        wfric[w], dp_mode, dt)
+            total += wall_dashpot_power(overlap, nx, ny, nz, r, (bs[b, 3], bs[b, 4], bs[b, 5]),
+                                        (bs[b, 6], bs[b, 7], bs[b, 8]),
+                                        (wvel[w, 0], wvel[w, 1], wvel[w, 2]), wk[c, 0], wk[c, 1],
+                                        wk[c, 2], wk[c, 3], wfric[w], law.dp_mode, dt)
     return total
 
 
 @njit(cache=True, nogil=True)
-def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed, body, offset,
-                   bpos, bvel, bquat, bangmom, bmass, binertia, wkind, wpoint, wdir, wradius,
-                   wextent, wvel, wmass, wactive, wfric, wforce, wshear, pair_i, pair_j,
-                   pair_shear, pair_fn, pair_bonded, pos_ref, wpoint_ref, half_skin2, lp, iptr,
-                   inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
-                   wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, fric, dp_mode, tenf, shearf,
-                   shear_limited, gravity, local_damping, dt, mof, energy, err):
-    """Run up to n cycles on the calling thread; returns (cycles done, NEED_*)."""
+def advance_serial(n, balls, clumps, walls, pairs, sc, law, control, energy, err):
+    """Run up to n cycles on the calling thread; returns (cycles done, NEED_*). The bundles
+    of bundles.py: balls, clumps, walls, pairs (uint32 indices), sc (Scratch), law,
+    control."""
+    pos = balls.pos
+    vel = balls.vel
+    angvel = balls.angvel
+    pos_ref = balls.pos_ref
+    bs = sc.bs
+    bdisp = sc.bdisp
+    nl = sc.nl
+    dt = control.dt
     nb = pos.shape[0]
     nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK
-    acc[:] = 0.0                     # per ball: fx fy fz tx ty tz |F| (one cache line)
+    sc.acc[:] = 0.0                  # per ball: fx fy fz tx ty tz |F| (one cache line)
     pe = np.zeros((nbb, 4))
     be = np.zeros((nbb, 7))
-    pack_balls(pos, vel, angvel, radius, mass, inv, fixed, body, bs)
+    pack_balls(pos, vel, angvel, balls.radius, balls.mass, sc.inv, balls.fixed, balls.body, bs)
     xlist = np.zeros(0, np.int64)
     xbuf = np.zeros((0, NX))
-    wout = np.zeros((bw_w.shape[0], 4))
+    wout = np.zeros((sc.bw_w.shape[0], 4))
     d2now = block_displacements(bs, pos_ref, bdisp)   # (balls may have been moved since)
     if nl[2]:
-        classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr, alist,
-                 ilist, flist, fgap, bdisp, nseg)
+        classify(pairs.i, pairs.j, pairs.shear, pairs.fn, pairs.bonded, bs, pos_ref, sc.iptr,
+                 sc.alist, sc.ilist, sc.flist, sc.fgap, bdisp, sc.nseg)
         nl[2] = 0
     # the call opens its contacts (the walls': at their first step, as wout is 0)
-    energy[2] -= 0.25 * dt * contacts_dashpot_power(
-        pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp, fric, dp_mode, tenf,
-        shearf, shear_limited, wout, wc_ball, bw_w, wk, wkind, wpoint, wdir, wradius, wextent,
-        wvel, wfric, False, dt)
+    energy[2] -= 0.25 * dt * contacts_dashpot_power(pairs, sc, law, wout, walls, False, dt)
     done = 0
     need = NEED_NONE
     for s in range(n):
         final = s == n - 1
-        changes, d2max, ecode, e1, e2 = range_step(
-            0, nb, nb, final, d2now, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp, iptr,
-            nseg, alist, ilist, flist, fgap, bdisp, lbuf, nwbuf, gbuf, xlist, xbuf, acc, pe, be,
-            bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body, pos_ref,
-            bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent, wvel, wmass,
-            wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity, local_damping, dt,
-            mof)
+        changes, d2max, ecode, e1, e2 = range_step(0, nb, nb, final, d2now, xlist, xbuf, pe, be,
+                                                   wout, balls, walls, pairs, sc, law, control)
         if ecode != 0:
             err[0] = ecode
             err[1] = e1
@@ -247,11 +285,8 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
                 unpack_balls(bs, pos, vel, angvel)
                 return s, NEED_NONE
         wsum = final or ecode != 0                 # the walls' forces (see finish_step)
-        need, d2now = finish_step(energy, pe, be, wforce, wc_ptr, wc_idx, wout, wkind, bpos,
-                                  bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel,
-                                  force, torque, body, offset, pos_ref, wpoint, wvel, wmass,
-                                  wactive, wpoint_ref, gravity, local_damping, dt,
-                                  half_skin2, d2max, bs, bdisp, wsum)
+        need, d2now = finish_step(energy, pe, be, wout, d2max, wsum, balls, clumps, walls, sc,
+                                  control)
         if ecode != 0:
             unpack_balls(bs, pos, vel, angvel)
             return s, NEED_NONE
@@ -260,10 +295,8 @@ def advance_serial(n, pos, vel, angvel, force, torque, fmag, radius, mass, fixed
             break
     if done > 0:
         energy[2] += 0.25 * dt * contacts_dashpot_power(      # ... and closes them
-            pair_i, pair_j, pair_shear, pair_bonded, iptr, alist, nseg, bs, lp, fric, dp_mode,
-            tenf, shearf, shear_limited, wout, wc_ball, bw_w, wk, wkind, wpoint, wdir, wradius,
-            wextent, wvel, wfric, True, dt)
-        energy[1] = strain_energy(pair_i, pair_j, pair_fn, pair_shear, radius, lp, wout,
-                                  wc_ball, bw_w, wk, wshear)
+            pairs, sc, law, wout, walls, True, dt)
+        energy[1] = strain_energy(pairs, balls.radius, law, wout, sc.wc_ball, sc.bw_w, sc.wk,
+                                  walls.shear)
     unpack_balls(bs, pos, vel, angvel)
     return done, need

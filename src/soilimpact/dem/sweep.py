@@ -115,12 +115,21 @@ PF_WALL = 32            # wall candidates ahead whose shear history is prefetche
 
 
 @njit(cache=True)
-def cross_group(xlist, xg, g0, g1, xbuf, pair_i, pair_j, pair_shear, pair_fn, pair_bonded,
-                lp, bs, fric, dp_mode, tenf, shearf, shear_limited, dt, mof, acc, final):
+def cross_group(xlist, xg, g0, g1, xbuf, pairs, law, bs, dt, mof, acc, final):
     """The cross pairs xlist[xg[g0:g1]] (one range's group: their second balls j are in
     that range), in ascending index: the law (as forces.pair_forces), the contribution to j
     scattered into acc, the rest kept in xbuf for i's range. Returns the first pair with an
-    overlap error, or -1."""
+    overlap error, or -1. pairs, law: bundles.Pairs, bundles.LawParams."""
+    pair_i = pairs.i
+    pair_j = pairs.j
+    pair_shear = pairs.shear
+    pair_fn = pairs.fn
+    pair_bonded = pairs.bonded
+    fric = law.fric
+    dp_mode = law.dp_mode
+    tenf = law.tenf
+    shearf = law.shearf
+    shear_limited = law.shear_limited
     for kk in range(g0, g1):
         k = xg[kk]
         if kk + PF_CROSS < g1:
@@ -156,9 +165,9 @@ def cross_group(xlist, xg, g0, g1, xbuf, pair_i, pair_j, pair_shear, pair_fn, pa
             # the closing quarter, for i's range should the pair have been in contact at the
             # last step (only that range knows; a bond broken then may leave a gap)
             xbuf[k, 9] = 0.25 * dt * pair_power_call(
-                dx, dy, dz, ri, rj, bs[i, BS_M], bs[j, BS_M], bs[i, 3], bs[i, 4], bs[i, 5],
-                bs[i, 6], bs[i, 7], bs[i, 8], bs[j, 3], bs[j, 4], bs[j, 5], bs[j, 6], bs[j, 7],
-                bs[j, 8], lp, fric, dp_mode, tenf, shearf, shear_limited, dt)
+                dx, dy, dz, ri, rj, bs[i, BS_M], bs[j, BS_M], (bs[i, 3], bs[i, 4], bs[i, 5]),
+                (bs[i, 6], bs[i, 7], bs[i, 8]), (bs[j, 3], bs[j, 4], bs[j, 5]),
+                (bs[j, 6], bs[j, 7], bs[j, 8]), law, dt)
             continue
         d = math.sqrt(d2)
         overlap = rsum - d
@@ -175,7 +184,7 @@ def cross_group(xlist, xg, g0, g1, xbuf, pair_i, pair_j, pair_shear, pair_fn, pa
         vjx = bs[j, 3] - aj * (bs[j, 7] * nz - bs[j, 8] * ny)
         vjy = bs[j, 4] - aj * (bs[j, 8] * nx - bs[j, 6] * nz)
         vjz = bs[j, 5] - aj * (bs[j, 6] * ny - bs[j, 7] * nx)
-        kn, ks, cn, cs = pair_constants(ri, rj, bs[i, BS_M], bs[j, BS_M], lp)
+        kn, ks, cn, cs = pair_constants(ri, rj, bs[i, BS_M], bs[j, BS_M], law)
         vrx = vjx - vix
         vry = vjy - viy
         vrz = vjz - viz
@@ -224,12 +233,8 @@ def cross_group(xlist, xg, g0, g1, xbuf, pair_i, pair_j, pair_shear, pair_fn, pa
 
 
 @njit(cache=True)
-def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, pair_bonded, lp,
-               iptr, nseg, alist, ilist, flist, fgap, bdisp, lbuf, nwbuf, gbuf, xlist, xbuf, acc,
-               pe, be, bs, pos, vel, angvel, force, torque, fmag, radius, mass, inv, fixed, body,
-               pos_ref, bw_ptr, bw_w, wk, wc_ball, wout, wkind, wpoint, wdir, wradius, wextent,
-               wvel, wmass, wfric, wshear, fric, dp_mode, tenf, shearf, shear_limited, gravity,
-               local_damping, dt, mof):
+def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, walls, pairs, sc,
+               law, control):
     """One cycle of the balls lo <= b < hi and of the pairs whose first ball is among them
     (pairs to balls at or beyond xhi, the end of the thread's range, taken from xbuf; lo and
     hi at block edges, or hi = N): new contacts among the pairs apart, the pairs
@@ -244,7 +249,54 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
     The block's pair lists are updated in place (see ``contact_lists.classify``).
     Returns (pairs that changed list, max squared displacement since the last rebuild,
     err code, err ball / pair i, err other).
+
+    The bundles of bundles.py: balls, walls, pairs (uint32 indices), sc (Scratch: the
+    packed rows bs, the lists, the force sums acc), law, control; their fields are read
+    into locals here, before the sweep.
     """
+    force = balls.force
+    torque = balls.torque
+    fmag = balls.fmag
+    radius = balls.radius
+    pos_ref = balls.pos_ref
+    wkind = walls.kind
+    wpoint = walls.point
+    wdir = walls.dir
+    wradius = walls.radius
+    wextent = walls.extent
+    wvel = walls.vel
+    wmass = walls.mass
+    wfric = walls.fric
+    wshear = walls.shear
+    pair_i = pairs.i
+    pair_j = pairs.j
+    pair_shear = pairs.shear
+    pair_fn = pairs.fn
+    pair_bonded = pairs.bonded
+    iptr = sc.iptr
+    nseg = sc.nseg
+    alist = sc.alist
+    ilist = sc.ilist
+    flist = sc.flist
+    fgap = sc.fgap
+    bdisp = sc.bdisp
+    lbuf = sc.lbuf
+    nwbuf = sc.nwbuf
+    gbuf = sc.gbuf
+    acc = sc.acc
+    bs = sc.bs
+    bw_ptr = sc.bw_ptr
+    bw_w = sc.bw_w
+    wk = sc.wk
+    wc_ball = sc.wc_ball
+    tenf = law.tenf
+    shearf = law.shearf
+    shear_limited = law.shear_limited
+    dp_mode = law.dp_mode
+    gravity = control.gravity
+    local_damping = control.local_damping
+    dt = control.dt
+    mof = control.max_overlap_fraction
     if hi <= lo:
         return 0, 0.0, 0, 0, 0
     blk0 = lo // BALL_BLOCK
@@ -259,7 +311,7 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
     buf = np.zeros(NF * KS)
     typ = np.zeros(KB, np.int64)
     ge = np.zeros(KB)                              # a lane's closing quarter (forces.py)
-    shear_p = lp[5] != 0.0                         # pairs' shear dashpots (du_batch)
+    shear_p = law.beta_s != 0.0                    # pairs' shear dashpots (du_batch)
     wsh2 = wshear.reshape((wshear.shape[0], wshear.shape[1] * 3))   # (for prefetch)
     # ---- the sweep, block by block of balls. New contacts among the block's pairs apart
     # at the last cycle, merged into its list of pairs in contact. Then those pairs in
@@ -339,10 +391,10 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                 if act:                            # (the law's -F_d . u dt at this state,
                     first -= 0.25 * (dt * pair_state_power(    # the bits of cross_group's)
                         dx, dy, dz, bs[i, BS_R], bs[j, BS_R], bs[i, BS_M], bs[j, BS_M],
-                        bs[i, 3], bs[i, 4], bs[i, 5], bs[i, 6], bs[i, 7], bs[i, 8], bs[j, 3],
-                        bs[j, 4], bs[j, 5], bs[j, 6], bs[j, 7], bs[j, 8], pair_shear[p, 0],
-                        pair_shear[p, 1], pair_shear[p, 2], pair_bonded[p], lp, fric,
-                        dp_mode, tenf, shearf, shear_limited, dt))
+                        (bs[i, 3], bs[i, 4], bs[i, 5]), (bs[i, 6], bs[i, 7], bs[i, 8]),
+                        (bs[j, 3], bs[j, 4], bs[j, 5]), (bs[j, 6], bs[j, 7], bs[j, 8]),
+                        (pair_shear[p, 0], pair_shear[p, 1], pair_shear[p, 2]),
+                        pair_bonded[p], law, dt))
             ilist[np.uint64(s0 + nrem)] = p
             nwbuf[np.uint64(s0 + nnew)] = p
             if act:
@@ -395,10 +447,10 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                     if bonded == 0 and d2 >= rsum * rsum:
                         typ[k] = 0                     # contact gone: its closing quarter
                         ge[k] = 0.25 * dt * pair_power_call(
-                            dx, dy, dz, ri, rj, bs[i, BS_M], bs[j, BS_M], bs[i, 3], bs[i, 4],
-                            bs[i, 5], bs[i, 6], bs[i, 7], bs[i, 8], bs[j, 3], bs[j, 4],
-                            bs[j, 5], bs[j, 6], bs[j, 7], bs[j, 8], lp, fric, dp_mode, tenf,
-                            shearf, shear_limited, dt)
+                            dx, dy, dz, ri, rj, bs[i, BS_M], bs[j, BS_M],
+                            (bs[i, 3], bs[i, 4], bs[i, 5]), (bs[i, 6], bs[i, 7], bs[i, 8]),
+                            (bs[j, 3], bs[j, 4], bs[j, 5]), (bs[j, 6], bs[j, 7], bs[j, 8]),
+                            law, dt)
                         continue
                     d = math.sqrt(d2)
                     overlap = rsum - d
@@ -435,14 +487,14 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                     if shear_p:
                         buf[F_IR * KS + k] = ai * ai * bs[i, BS_MII] + aj * aj * bs[j, BS_MII]
                     typ[k] = 3 if bonded != 0 else 1
-                pair_law_batch(nb_, buf, fric, dp_mode, dt, lp)
+                pair_law_batch(nb_, buf, law, dt)
                 for k in range(nb_):
                     t = typ[k]
                     if t == 3 or (t == 1 and buf[O_FLAG * KS + k] != 0.0):
                         p = L[np.uint64(q0 + k)]
                         pair_bonded[p] = law_fallback(k, buf, pair_bonded[p], tenf, shearf,
                                                       shear_limited, dp_mode, dt)
-                du_batch(nb_, buf, lp[5] != 0.0, dt)
+                du_batch(nb_, buf, shear_p, dt)
                 for k in range(nb_):
                     p = L[np.uint64(q0 + k)]
                     i = pair_i[p]
@@ -548,10 +600,10 @@ def range_step(lo, hi, xhi, final, d2now, pair_i, pair_j, pair_shear, pair_fn, p
                             ge[k] = 0.0
                             if wout[c, 3] != 0.0:      # it touched at the last step
                                 ge[k] = 0.25 * dt * wall_power_call(
-                                    overlap, nx, ny, nz, r, bs[b, 3], bs[b, 4], bs[b, 5],
-                                    bs[b, 6], bs[b, 7], bs[b, 8], wvel[w, 0], wvel[w, 1],
-                                    wvel[w, 2], wk[c, 0], wk[c, 1], wk[c, 2], wk[c, 3], wfric[w],
-                                    dp_mode, dt)
+                                    overlap, nx, ny, nz, r, (bs[b, 3], bs[b, 4], bs[b, 5]),
+                                    (bs[b, 6], bs[b, 7], bs[b, 8]),
+                                    (wvel[w, 0], wvel[w, 1], wvel[w, 2]), wk[c, 0], wk[c, 1],
+                                    wk[c, 2], wk[c, 3], wfric[w], dp_mode, dt)
                             continue
                         if overlap > mof * r:
                             return changes, 0.0, ERR_OVERLAP, b, -1 - w   # walls: -1 - index
