@@ -15,8 +15,15 @@ The list is rebuilt only when some ball has moved more than skin/2 since the las
 (then no pair can have closed a gap of ``skin`` unseen). Contact history (shear force, bond
 flag, normal force) is carried across a rebuild by merging the two sorted key lists.
 """
+from collections import namedtuple
+
 import numpy as np
 from numba import njit
+
+#: a grid of binned balls, as ``_search`` reads it: ``_bin``'s (dense, cstart, skeys, order,
+#: sp, cx, cy, cz) and the grid's cells per axis (nx, ny, nz)
+Grid = namedtuple("Grid", ["dense", "cstart", "skeys", "order", "sp", "cx", "cy", "cz", "nx",
+                           "ny", "nz"])
 
 
 @njit(cache=True)
@@ -113,14 +120,26 @@ def _sort_pairs(pair_i, pair_j, n):
 
 
 @njit(cache=True)
-def _search(pos, radius, body, fixed, skin, searchers, reach, above_i, dense, cstart,
-            skeys, order, sp, cx, cy, cz, nx, ny, nz, jb, pair_i, pair_j, m):
-    """Pairs of each ball i of ``searchers`` with the binned members within gap ``skin``:
+def _search(pos, radius, body, fixed, skin, searchers, reach, above_i, grid, jb, pair_i,
+            pair_j, m):
+    """Pairs of each ball i of ``searchers`` with the members binned in ``grid`` (a Grid)
+    within gap ``skin``:
     the cells within ``reach[k]`` cells of i (clamped to the grid), one run of consecutive
     keys per cell column; i's own clump and fixed-fixed pairs excluded; only j > i where
     ``above_i[k]``. Appends (min, max) to pair_i, pair_j from m on, each i's j sorted;
     returns (pair_i, pair_j, m). One call per pass: no array-taking call per ball (numba
     reference-counts array arguments at every call)."""
+    dense = grid.dense
+    cstart = grid.cstart
+    skeys = grid.skeys
+    order = grid.order
+    sp = grid.sp
+    cx = grid.cx
+    cy = grid.cy
+    cz = grid.cz
+    nx = grid.nx
+    ny = grid.ny
+    nz = grid.nz
     nmem = order.shape[0]
     for k in range(searchers.shape[0]):
         i = searchers[k]
@@ -234,9 +253,9 @@ def build_pairs(pos, radius, body, fixed, skin):
     jb = np.empty(n, np.int64)               # the j of the current i (never grows)
     pair_i = np.empty(8 * n, np.int64)
     pair_j = np.empty(8 * n, np.int64)
+    grid = Grid(dense, cstart, skeys, order, sp, cx, cy, cz, nx, ny, nz)
     pair_i, pair_j, m = _search(pos, radius, body, fixed, skin, np.arange(n), reach, above,
-                                dense, cstart, skeys, order, sp, cx, cy, cz, nx, ny, nz,
-                                jb, pair_i, pair_j, 0)
+                                grid, jb, pair_i, pair_j, 0)
     if n_big == 0:
         return pair_i[:m].copy(), pair_j[:m].copy()
     # large-large: tail[k], the clump every large ball of big[k:] belongs to, or -2
@@ -256,10 +275,10 @@ def build_pairs(pos, radius, body, fixed, skin):
         lob, nbx, nby, nbz = _grid_dims(pos, big, hb)
         dn, cst, sk, orb, spb, bx, by, bz = _bin(pos, radius, big, lob, 1.0 / hb, nbx, nby,
                                                  nbz)
+        grid_b = Grid(dn, cst, sk, orb, spb, bx, by, bz, nbx, nby, nbz)
         pair_i, pair_j, m = _search(pos, radius, body, fixed, skin, searchers,
-                                    np.ones(n_s, np.int64), np.ones(n_s, np.bool_), dn, cst,
-                                    sk, orb, spb, bx, by, bz, nbx, nby, nbz, jb, pair_i,
-                                    pair_j, m)
+                                    np.ones(n_s, np.int64), np.ones(n_s, np.bool_), grid_b, jb,
+                                    pair_i, pair_j, m)
     return _sort_pairs(pair_i[:m], pair_j[:m], n)
 
 
