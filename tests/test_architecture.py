@@ -8,6 +8,9 @@
   deferred import that closes a cycle is still a cycle in the design).
 - Imports sit at module top; one inside a function says why on its line (``# deferred``).
 - No module is longer than MAX_LINES lines.
+- No function takes more than MAX_ARGS positional parameters (the kernels take the
+  typed bundles of dem/bundles.py), but those of WIDE_ARGS; the law's parameters are
+  read by name (``law.emod``), not by position.
 - Every ``soilimpact`` module that the workflow, the tools, the benchmarks and the tests
   import exists (they may import any layer).
 
@@ -26,6 +29,13 @@ PACKAGE = "soilimpact"
 RANK = {"root": 0, "dem": 1, "analysis": 2, "stages": 3, "outputs": 4, "entry": 5}
 ENTRY_POINTS = ("soilimpact.bench",)
 MAX_LINES = 800
+#: the most positional parameters of a function, and the functions allowed more
+MAX_ARGS = 20
+WIDE_ARGS = {
+    # the law at one contact, its one definition: scalars in, scalars out (inlined into
+    # every loop); the tests call it with its 21 positional arguments
+    "soilimpact/dem/contact.py:linear_cbond": "the law's public scalar signature",
+}
 #: the clients of the package: they may import any layer
 CLIENTS = ("workflow/scripts/*.py", "workflow/rules/*.smk", "Snakefile", "tools/*.py",
            "benchmarks/*.py", "tests/*.py", "tests/dem/*.py")
@@ -206,6 +216,31 @@ def test_no_module_is_too_long():
     long = {f"{p.relative_to(REPO)}": n for name, p in MODULES.items()
             for n in [len(p.read_text(encoding="utf-8").splitlines())] if n > MAX_LINES}
     assert not long, f"modules over {MAX_LINES} lines: {long}"
+
+
+def test_no_function_takes_more_than_20_positional_arguments():
+    """The kernels take their state as the typed bundles of dem/bundles.py, not as exploded
+    arrays: no function of the package has more than MAX_ARGS positional parameters, but
+    those of WIDE_ARGS (each with its reason)."""
+    wide = {f"{p.relative_to(SRC)}:{n.name}": len(n.args.args)
+            for p in MODULES.values() for n in ast.walk(ast.parse(p.read_text(encoding="utf-8")))
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
+            and len(n.args.args) > MAX_ARGS}
+    extra = {k: v for k, v in wide.items() if k not in WIDE_ARGS}
+    assert not extra, (f"functions with more than {MAX_ARGS} positional parameters (pass a "
+                       f"bundle of dem/bundles.py): {extra}")
+    gone = sorted(set(WIDE_ARGS) - set(wide))
+    assert not gone, f"WIDE_ARGS lists functions no longer over {MAX_ARGS}: {gone}"
+
+
+def test_kernels_read_the_law_parameters_by_name():
+    """The contact law's parameters travel as bundles.LawParams and are read by field
+    (``law.emod``), never by position (an ``lp[0]`` of a parameter array)."""
+    bad = [f"{p.relative_to(SRC)}:{n.lineno}" for p in MODULES.values()
+           for n in ast.walk(ast.parse(p.read_text(encoding="utf-8")))
+           if isinstance(n, ast.Subscript) and isinstance(n.value, ast.Name)
+           and n.value.id in ("lp", "law")]
+    assert not bad, f"law parameters read by position: {bad}"
 
 
 def _client_files():
