@@ -31,11 +31,7 @@ ENTRY_POINTS = ("soilimpact.bench",)
 MAX_LINES = 800
 #: the most positional parameters of a function, and the functions allowed more
 MAX_ARGS = 20
-WIDE_ARGS = {
-    # the law at one contact, its one definition: scalars in, scalars out (inlined into
-    # every loop); the tests call it with its 21 positional arguments
-    "soilimpact/dem/contact.py:linear_cbond": "the law's public scalar signature",
-}
+WIDE_ARGS: dict[str, str] = {}    # "module path:function": why it may take more
 #: the clients of the package: they may import any layer
 CLIENTS = ("workflow/scripts/*.py", "workflow/rules/*.smk", "Snakefile", "tools/*.py",
            "benchmarks/*.py", "tests/*.py", "tests/dem/*.py")

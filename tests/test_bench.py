@@ -389,7 +389,7 @@ def _cbond_lanes(buf, n, dp_mode, dt):
                          buf[F_SY * KS + k], buf[F_SZ * KS + k], 0,
                          buf[F_KN * KS + k], buf[F_KS * KS + k],
                          buf[F_CN * KS + k], buf[F_CS * KS + k],
-                         buf[F_FR * KS + k], dp_mode, 0.0, 0.0, True, dt)
+                         buf[F_FR * KS + k], dp_mode, (0.0, 0.0, True), dt)
         fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz = r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]
         nx, ny, nz = buf[F_NX * KS + k], buf[F_NY * KS + k], buf[F_NZ * KS + k]
         out[k, 0] = (fn + fdn) * nx + fsx + fdx

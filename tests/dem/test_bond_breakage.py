@@ -83,7 +83,7 @@ def test_tensile_threshold_is_strict():
     a hair beyond it fails."""
     kn, ks = 2.0, 2.0
     overlap = -TENF / kn                         # Fn = -TENF exactly (binary-exact halving)
-    args = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1, kn, ks, 0.0, 0.0, 0.5, 0, TENF, 0.0, True, DT)
+    args = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1, kn, ks, 0.0, 0.0, 0.5, 0, (TENF, 0.0, True), DT)
     out = linear_cbond(1.0, 0.0, 0.0, overlap, *args)
     assert out[0] == -TENF and out[8] == 1
     out = linear_cbond(1.0, 0.0, 0.0, overlap * (1 + 1e-12), *args)

@@ -37,8 +37,8 @@ def _cbond(c, dp_mode, dt):
     for k in range(c.shape[0]):
         fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bonded, d_slip, d_bond = linear_cbond(
             c[k, 0], c[k, 1], c[k, 2], c[k, 3], c[k, 4], c[k, 5], c[k, 6], c[k, 7], c[k, 8],
-            c[k, 9], 0, c[k, 10], c[k, 11], c[k, 12], c[k, 13], c[k, 14], dp_mode, 0.0, 0.0,
-            True, dt)
+            c[k, 9], 0, c[k, 10], c[k, 11], c[k, 12], c[k, 13], c[k, 14], dp_mode,
+            (0.0, 0.0, True), dt)
         out[k, 0:8] = (fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz)
         out[k, 8] = bonded
         out[k, 9] = d_slip

@@ -189,8 +189,8 @@ def law_fallback(k, buf, bonded, tenf, shearf, shear_limited, dp_mode, dt):
     fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
         nx, ny, nz, buf[F_OV * KS + k], vrx, vry, vrz, buf[F_SX * KS + k], buf[F_SY * KS + k],
         buf[F_SZ * KS + k], bonded, buf[F_KN * KS + k], buf[F_KS * KS + k],
-        buf[F_CN * KS + k], buf[F_CS * KS + k], buf[F_FR * KS + k], dp_mode, tenf, shearf,
-        shear_limited, dt)
+        buf[F_CN * KS + k], buf[F_CS * KS + k], buf[F_FR * KS + k], dp_mode,
+        (tenf, shearf, shear_limited), dt)
     fx = (fn + fdn) * nx + fsx + fdx
     fy = (fn + fdn) * ny + fsy + fdy
     fz = (fn + fdn) * nz + fsz + fdz

@@ -113,7 +113,7 @@ def rotate_shear_select(fsx, fsy, fsz, nx, ny, nz):
 
 @njit(cache=True, inline="always")
 def linear_cbond(nx, ny, nz, overlap_m, vrx, vry, vrz, fsx, fsy, fsz, bonded,
-                 kn, ks, cn, cs, fric, dp_mode, tenf_N, shearf_N, shear_limited, dt_s):
+                 kn, ks, cn, cs, fric, dp_mode, bond_strength, dt_s):
     """One step of the linear contact bond law at one contact.
 
     Inputs: normal n (1 -> 2), overlap (> 0 compressive; may be < 0 only for a bonded
@@ -121,11 +121,15 @@ def linear_cbond(nx, ny, nz, overlap_m, vrx, vry, vrz, fsx, fsy, fsz, bonded,
     increment is vrel_t * dt), the stored shear force, bond flag, the contact's stiffnesses
     and dashpot coefficients.
 
+    bond_strength = (tenf_N, shearf_N, shear_limited): the bond's tensile and shear
+    strengths in N and whether the shear strength applies (docs/study.md §2).
+
     Returns (fn_lin, fsx, fsy, fsz, f_dash_n, fdx, fdy, fdz, bonded, d_slip_J, d_bond_J):
     the linear normal force (scalar along n) and shear force on piece 2, the dashpot normal
     scalar and shear vector, the new bond flag, and the energy dissipated this step by
     Coulomb slip and by bond breakage.
     """
+    tenf_N, shearf_N, shear_limited = bond_strength
     vn = vrx * nx + vry * ny + vrz * nz            # > 0: pieces separating
     vtx = vrx - vn * nx
     vty = vry - vn * ny

@@ -62,7 +62,7 @@ def pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vi, wi, vj, wj, fs, bonded, l
     cn, cs = dashpot_coefficients(mi * mj / (mi + mj), kn, ks, law.beta_n, law.beta_s,
                                   law.gamma_n)
     r = linear_cbond(nx, ny, nz, overlap, vrx, vry, vrz, fsx, fsy, fsz, bonded, kn, ks, cn,
-                     cs, law.fric, law.dp_mode, law.tenf, law.shearf, law.shear_limited, dt)
+                     cs, law.fric, law.dp_mode, (law.tenf, law.shearf, law.shear_limited), dt)
     vn = vrx * nx + vry * ny + vrz * nz
     return -(r[4] * vn + r[5] * vrx + r[6] * vry + r[7] * vrz)
 
@@ -94,7 +94,7 @@ def wall_dashpot_power(overlap, nx, ny, nz, r, v, w, wv, kn, ks, cn, cs, fric, d
     vry = vy - a * (wz * nx - wx * nz) - wvy
     vrz = vz - a * (wx * ny - wy * nx) - wvz
     q = linear_cbond(nx, ny, nz, overlap, vrx, vry, vrz, 0.0, 0.0, 0.0, 0, kn, ks, cn, cs,
-                     fric, dp_mode, 0.0, 0.0, False, dt)
+                     fric, dp_mode, (0.0, 0.0, False), dt)
     vn = vrx * nx + vry * ny + vrz * nz
     return -(q[4] * vn + q[5] * vrx + q[6] * vry + q[7] * vrz)
 
@@ -263,8 +263,8 @@ def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
         cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
         fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
             nx, ny, nz, overlap, vrx, vry, vrz, pair_shear[p, 0], pair_shear[p, 1],
-            pair_shear[p, 2], bonded, kn, ks, cn, cs, fric, dp_mode, tenf, shearf,
-            shear_limited, dt)
+            pair_shear[p, 2], bonded, kn, ks, cn, cs, fric, dp_mode, (tenf, shearf,
+                                                                     shear_limited), dt)
         pair_shear[p, 0] = fsx
         pair_shear[p, 1] = fsy
         pair_shear[p, 2] = fsz
@@ -388,7 +388,7 @@ def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
             cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
             fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
                 nx, ny, nz, overlap, vrx, vry, vrz, wshear[i, w, 0], wshear[i, w, 1],
-                wshear[i, w, 2], 0, kn, ks, cn, cs, wfric[w], dp_mode, 0.0, 0.0, False, dt)
+                wshear[i, w, 2], 0, kn, ks, cn, cs, wfric[w], dp_mode, (0.0, 0.0, False), dt)
             wshear[i, w, 0] = fsx
             wshear[i, w, 1] = fsy
             wshear[i, w, 2] = fsz

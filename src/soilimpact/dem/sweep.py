@@ -190,8 +190,8 @@ def cross_group(xlist, xg, g0, g1, xbuf, pairs, law, bs, dt, mof, acc, final):
         vrz = vjz - viz
         fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
             nx, ny, nz, overlap, vrx, vry, vrz, pair_shear[p, 0], pair_shear[p, 1],
-            pair_shear[p, 2], bonded, kn, ks, cn, cs, fric, dp_mode, tenf, shearf,
-            shear_limited, dt)
+            pair_shear[p, 2], bonded, kn, ks, cn, cs, fric, dp_mode, (tenf, shearf,
+                                                                     shear_limited), dt)
         pair_shear[p, 0] = fsx
         pair_shear[p, 1] = fsy
         pair_shear[p, 2] = fsz
