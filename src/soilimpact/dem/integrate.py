@@ -211,8 +211,9 @@ def density_scaling(model, params, quantile=0.5):
     if not free.any():
         return np.ones(m.n_balls), np.ones(m.n_balls)
     target = float(np.quantile(dt_t[free], quantile))
-    fm = np.where(free, np.maximum(1.0, (target / np.where(free, dt_t, target)) ** 2), 1.0)
-    fi = np.where(free, np.maximum(1.0, (target / np.where(free, dt_r, target)) ** 2), 1.0)
+    # fixed balls and pebbles have infinite steps: (target / inf)^2 = 0, factor 1
+    fm = np.maximum(1.0, (target / dt_t) ** 2)
+    fi = np.maximum(1.0, (target / dt_r) ** 2)
     m.mass_kg = m.mass_kg * fm
     m.inertia_kg_m2 = m.inertia_kg_m2 * fi
     return fm, fi
