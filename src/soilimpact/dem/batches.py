@@ -13,7 +13,15 @@ line from the sweep's rare branches.
 """
 from numba import njit
 
-from .contact import ball_ball_stiffness, dashpot_coefficients, linear_cbond, linear_unbonded
+from .contact import (
+    ball_ball_stiffness,
+    dashpot_coefficients,
+    dashpot_power,
+    linear_cbond,
+    linear_unbonded,
+    normal_cross,
+    total_force,
+)
 from .forces import dashpot_du_term, pair_dashpot_power, wall_dashpot_power
 
 # A batch buffer holds KB contacts: field f of contact k at buf[f * KS + k] (one array, so
@@ -67,6 +75,29 @@ def wall_power_call(overlap, nx, ny, nz, r, v, w, wv, kn, ks, cn, cs, fric, dp_m
                               dt)
 
 
+@njit(cache=True, inline="always")
+def store_law(buf, k, nx, ny, nz, vrx, vry, vrz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz,
+              d_slip, d_bond, dt):
+    """The law's results for lane k into the buffer: the total force F on piece 2, n x F,
+    the shear and linear normal forces, the dashpot's -F_d . u dt, slip and bond energies
+    (law_batch and law_fallback)."""
+    fx, fy, fz = total_force(nx, ny, nz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz)
+    cx, cy, cz = normal_cross(nx, ny, nz, fx, fy, fz)
+    buf[O_FX * KS + k] = fx
+    buf[O_FY * KS + k] = fy
+    buf[O_FZ * KS + k] = fz
+    buf[O_CX * KS + k] = cx
+    buf[O_CY * KS + k] = cy
+    buf[O_CZ * KS + k] = cz
+    buf[O_SX * KS + k] = fsx
+    buf[O_SY * KS + k] = fsy
+    buf[O_SZ * KS + k] = fsz
+    buf[O_FN * KS + k] = fn
+    buf[O_DASH * KS + k] = dashpot_power(nx, ny, nz, vrx, vry, vrz, fdn, fdx, fdy, fdz) * dt
+    buf[O_SLIP * KS + k] = d_slip
+    buf[O_BOND * KS + k] = d_bond
+
+
 @njit(cache=True, error_model="numpy")
 def law_batch(n, buf, dp_mode, dt):
     """The law over the n contacts of a batch whose geometry is in the buffer (walls):
@@ -85,23 +116,8 @@ def law_batch(n, buf, dp_mode, dt):
             nx, ny, nz, overlap, vrx, vry, vrz, buf[F_SX * KS + k], buf[F_SY * KS + k],
             buf[F_SZ * KS + k], kn, buf[F_KS * KS + k], buf[F_CN * KS + k],
             buf[F_CS * KS + k], buf[F_FR * KS + k], dp_mode, dt)
-        fx = (fn + fdn) * nx + fsx + fdx
-        fy = (fn + fdn) * ny + fsy + fdy
-        fz = (fn + fdn) * nz + fsz + fdz
-        buf[O_FX * KS + k] = fx
-        buf[O_FY * KS + k] = fy
-        buf[O_FZ * KS + k] = fz
-        buf[O_CX * KS + k] = ny * fz - nz * fy           # n x F
-        buf[O_CY * KS + k] = nz * fx - nx * fz
-        buf[O_CZ * KS + k] = nx * fy - ny * fx
-        buf[O_SX * KS + k] = fsx
-        buf[O_SY * KS + k] = fsy
-        buf[O_SZ * KS + k] = fsz
-        buf[O_FN * KS + k] = fn
-        vn = vrx * nx + vry * ny + vrz * nz
-        buf[O_DASH * KS + k] = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
-        buf[O_SLIP * KS + k] = d_slip
-        buf[O_BOND * KS + k] = 0.0
+        store_law(buf, k, nx, ny, nz, vrx, vry, vrz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz,
+                  d_slip, 0.0, dt)
         buf[O_FLAG * KS + k] = 0.0 if kn * overlap > 0.0 else FLAG_FALLBACK
 
 
@@ -191,21 +207,6 @@ def law_fallback(k, buf, bonded, tenf, shearf, shear_limited, dp_mode, dt):
         buf[F_SZ * KS + k], bonded, buf[F_KN * KS + k], buf[F_KS * KS + k],
         buf[F_CN * KS + k], buf[F_CS * KS + k], buf[F_FR * KS + k], dp_mode,
         (tenf, shearf, shear_limited), dt)
-    fx = (fn + fdn) * nx + fsx + fdx
-    fy = (fn + fdn) * ny + fsy + fdy
-    fz = (fn + fdn) * nz + fsz + fdz
-    buf[O_FX * KS + k] = fx
-    buf[O_FY * KS + k] = fy
-    buf[O_FZ * KS + k] = fz
-    buf[O_CX * KS + k] = ny * fz - nz * fy
-    buf[O_CY * KS + k] = nz * fx - nx * fz
-    buf[O_CZ * KS + k] = nx * fy - ny * fx
-    buf[O_SX * KS + k] = fsx
-    buf[O_SY * KS + k] = fsy
-    buf[O_SZ * KS + k] = fsz
-    buf[O_FN * KS + k] = fn
-    vn = vrx * nx + vry * ny + vrz * nz
-    buf[O_DASH * KS + k] = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
-    buf[O_SLIP * KS + k] = d_slip
-    buf[O_BOND * KS + k] = d_bond
+    store_law(buf, k, nx, ny, nz, vrx, vry, vrz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip,
+              d_bond, dt)
     return bnew

@@ -222,3 +222,63 @@ def linear_unbonded(nx, ny, nz, overlap_m, vrx, vry, vrz, fsx, fsy, fsz, kn, ks,
     fdy = 0.0 if nod else -cs * vty
     fdz = 0.0 if nod else -cs * vtz
     return fn, gx, gy, gz, fdn, fdx, fdy, fdz, d_slip
+
+
+# ---- the contact's kinematics and the law's results, shared by the reference loop
+# (forces.py) and the fast kernels (batches.py, sweep.py): one expression, the same bits
+
+
+@njit(cache=True, inline="always")
+def contact_arms(dx, dy, dz, d, ri, rj, overlap):
+    """The unit normal n = (dx, dy, dz) / d (d > 0) of a ball pair and the centre -> contact
+    point distances ai, aj of its two balls (radii ri, rj)."""
+    return dx / d, dy / d, dz / d, ri - 0.5 * overlap, rj - 0.5 * overlap
+
+
+@njit(cache=True, inline="always")
+def relative_velocity(vi, wi, vj, wj, nx, ny, nz, ai, aj):
+    """Velocity of ball j relative to ball i at the contact point (velocities vi, vj and
+    spins wi, wj: 3-tuples; lever arms ai, aj along n)."""
+    vix = vi[0] + ai * (wi[1] * nz - wi[2] * ny)
+    viy = vi[1] + ai * (wi[2] * nx - wi[0] * nz)
+    viz = vi[2] + ai * (wi[0] * ny - wi[1] * nx)
+    vjx = vj[0] - aj * (wj[1] * nz - wj[2] * ny)
+    vjy = vj[1] - aj * (wj[2] * nx - wj[0] * nz)
+    vjz = vj[2] - aj * (wj[0] * ny - wj[1] * nx)
+    return vjx - vix, vjy - viy, vjz - viz
+
+
+@njit(cache=True, inline="always")
+def wall_relative_velocity(v, w, wv, nx, ny, nz, a):
+    """Velocity of a ball (velocity v, spin w: 3-tuples; lever arm a) relative to a wall
+    moving at wv, at the contact point (n from the wall to the ball)."""
+    return (v[0] - a * (w[1] * nz - w[2] * ny) - wv[0],
+            v[1] - a * (w[2] * nx - w[0] * nz) - wv[1],
+            v[2] - a * (w[0] * ny - w[1] * nx) - wv[2])
+
+
+@njit(cache=True, inline="always")
+def total_force(nx, ny, nz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz):
+    """The total force on piece 2 of the law's linear and dashpot parts."""
+    return ((fn + fdn) * nx + fsx + fdx, (fn + fdn) * ny + fsy + fdy,
+            (fn + fdn) * nz + fsz + fdz)
+
+
+@njit(cache=True, inline="always")
+def normal_cross(nx, ny, nz, fx, fy, fz):
+    """n x F (the torque of F per unit lever arm, up to sign)."""
+    return ny * fz - nz * fy, nz * fx - nx * fz, nx * fy - ny * fx
+
+
+@njit(cache=True, inline="always")
+def dashpot_power(nx, ny, nz, vrx, vry, vrz, fdn, fdx, fdy, fdz):
+    """-F_d . u: the power the dashpot force (normal part fdn along n, shear part fd)
+    takes out at the relative velocity u = vr."""
+    vn = vrx * nx + vry * ny + vrz * nz
+    return -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz)
+
+
+@njit(cache=True, inline="always")
+def spring_energy(fn, fsx, fsy, fsz, kn, ks):
+    """Energy stored in a contact's linear normal and shear springs."""
+    return 0.5 * fn * fn / kn + 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks

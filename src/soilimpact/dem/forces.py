@@ -28,7 +28,19 @@ import math
 
 from numba import njit
 
-from .contact import ball_ball_stiffness, ball_wall_stiffness, dashpot_coefficients, linear_cbond
+from .contact import (
+    ball_ball_stiffness,
+    ball_wall_stiffness,
+    contact_arms,
+    dashpot_coefficients,
+    dashpot_power,
+    linear_cbond,
+    normal_cross,
+    relative_velocity,
+    spring_energy,
+    total_force,
+    wall_relative_velocity,
+)
 from .walls import wall_contact
 
 ERR_OVERLAP = 1
@@ -41,30 +53,19 @@ def pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vi, wi, vj, wj, fs, bonded, l
     wi, wj, the stored shear force fs: 3-tuples; the bond flag), touching or not: the
     dashpot's power at a contact's first or last step (module docstring). law: the
     bundles.LawParams."""
-    vix, viy, viz = vi
-    wix, wiy, wiz = wi
-    vjx, vjy, vjz = vj
-    wjx, wjy, wjz = wj
     fsx, fsy, fsz = fs
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
     if d == 0.0:
         return 0.0
-    nx = dx / d
-    ny = dy / d
-    nz = dz / d
     overlap = ri + rj - d
-    ai = ri - 0.5 * overlap
-    aj = rj - 0.5 * overlap
-    vrx = (vjx - aj * (wjy * nz - wjz * ny)) - (vix + ai * (wiy * nz - wiz * ny))
-    vry = (vjy - aj * (wjz * nx - wjx * nz)) - (viy + ai * (wiz * nx - wix * nz))
-    vrz = (vjz - aj * (wjx * ny - wjy * nx)) - (viz + ai * (wix * ny - wiy * nx))
+    nx, ny, nz, ai, aj = contact_arms(dx, dy, dz, d, ri, rj, overlap)
+    vrx, vry, vrz = relative_velocity(vi, wi, vj, wj, nx, ny, nz, ai, aj)
     kn, ks = ball_ball_stiffness(ri, rj, law.emod, law.ks_over_kn, law.kn_const, law.ks_const)
     cn, cs = dashpot_coefficients(mi * mj / (mi + mj), kn, ks, law.beta_n, law.beta_s,
                                   law.gamma_n)
     r = linear_cbond(nx, ny, nz, overlap, vrx, vry, vrz, fsx, fsy, fsz, bonded, kn, ks, cn,
                      cs, law.fric, law.dp_mode, (law.tenf, law.shearf, law.shear_limited), dt)
-    vn = vrx * nx + vry * ny + vrz * nz
-    return -(r[4] * vn + r[5] * vrx + r[6] * vry + r[7] * vrz)
+    return dashpot_power(nx, ny, nz, vrx, vry, vrz, r[4], r[5], r[6], r[7])
 
 
 @njit(cache=True, inline="always")
@@ -86,17 +87,11 @@ def dashpot_du_term(fx, fy, fz, nx, ny, nz, im, ir, cn, cs, dt):
 def wall_dashpot_power(overlap, nx, ny, nz, r, v, w, wv, kn, ks, cn, cs, fric, dp_mode, dt):
     """-F_d . u of the law at a ball-wall state, touching or not (as pair_dashpot_power;
     the ball's velocity v and spin w, the wall's velocity wv: 3-tuples)."""
-    vx, vy, vz = v
-    wx, wy, wz = w
-    wvx, wvy, wvz = wv
     a = r - 0.5 * overlap
-    vrx = vx - a * (wy * nz - wz * ny) - wvx
-    vry = vy - a * (wz * nx - wx * nz) - wvy
-    vrz = vz - a * (wx * ny - wy * nx) - wvz
+    vrx, vry, vrz = wall_relative_velocity(v, w, wv, nx, ny, nz, a)
     q = linear_cbond(nx, ny, nz, overlap, vrx, vry, vrz, 0.0, 0.0, 0.0, 0, kn, ks, cn, cs,
                      fric, dp_mode, (0.0, 0.0, False), dt)
-    vn = vrx * nx + vry * ny + vrz * nz
-    return -(q[4] * vn + q[5] * vrx + q[6] * vry + q[7] * vrz)
+    return dashpot_power(nx, ny, nz, vrx, vry, vrz, q[4], q[5], q[6], q[7])
 
 
 @njit(cache=True)
@@ -243,21 +238,12 @@ def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
             err[1] = i
             err[2] = j
             return
-        nx = dx / d
-        ny = dy / d
-        nz = dz / d
-        ai = ri - 0.5 * overlap                    # centre -> contact point distances
-        aj = rj - 0.5 * overlap
+        nx, ny, nz, ai, aj = contact_arms(dx, dy, dz, d, ri, rj, overlap)
         # velocity of j relative to i at the contact point
-        vix = vel[i, 0] + ai * (angvel[i, 1] * nz - angvel[i, 2] * ny)
-        viy = vel[i, 1] + ai * (angvel[i, 2] * nx - angvel[i, 0] * nz)
-        viz = vel[i, 2] + ai * (angvel[i, 0] * ny - angvel[i, 1] * nx)
-        vjx = vel[j, 0] - aj * (angvel[j, 1] * nz - angvel[j, 2] * ny)
-        vjy = vel[j, 1] - aj * (angvel[j, 2] * nx - angvel[j, 0] * nz)
-        vjz = vel[j, 2] - aj * (angvel[j, 0] * ny - angvel[j, 1] * nx)
-        vrx = vjx - vix
-        vry = vjy - viy
-        vrz = vjz - viz
+        vrx, vry, vrz = relative_velocity(
+            (vel[i, 0], vel[i, 1], vel[i, 2]), (angvel[i, 0], angvel[i, 1], angvel[i, 2]),
+            (vel[j, 0], vel[j, 1], vel[j, 2]), (angvel[j, 0], angvel[j, 1], angvel[j, 2]),
+            nx, ny, nz, ai, aj)
         kn, ks = ball_ball_stiffness(ri, rj, emod, ks_over_kn, kn_const, ks_const)
         mc = mass[i] * mass[j] / (mass[i] + mass[j])
         cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
@@ -270,18 +256,14 @@ def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
         pair_shear[p, 2] = fsz
         pair_fn[p] = fn
         pair_bonded[p] = bnew
-        fx = (fn + fdn) * nx + fsx + fdx
-        fy = (fn + fdn) * ny + fsy + fdy
-        fz = (fn + fdn) * nz + fsz + fdz
+        fx, fy, fz = total_force(nx, ny, nz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz)
         force[j, 0] += fx
         force[j, 1] += fy
         force[j, 2] += fz
         force[i, 0] -= fx
         force[i, 1] -= fy
         force[i, 2] -= fz
-        cx = ny * fz - nz * fy                     # n x F
-        cy = nz * fx - nx * fz
-        cz = nx * fy - ny * fx
+        cx, cy, cz = normal_cross(nx, ny, nz, fx, fy, fz)
         torque[i, 0] -= ai * cx
         torque[i, 1] -= ai * cy
         torque[i, 2] -= ai * cz
@@ -291,9 +273,8 @@ def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
         fm = math.sqrt(fx * fx + fy * fy + fz * fz)
         fmag[i] += fm
         fmag[j] += fm
-        strain += 0.5 * fn * fn / kn + 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
-        vn = vrx * nx + vry * ny + vrz * nz
-        e_dash = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+        strain += spring_energy(fn, fsx, fsy, fsz, kn, ks)
+        e_dash = dashpot_power(nx, ny, nz, vrx, vry, vrz, fdn, fdx, fdy, fdz) * dt
         im = (0.0 if fixed[i] else 1.0 / mass[i]) + (0.0 if fixed[j] else 1.0 / mass[j])
         ir = ((0.0 if fixed[i] else ai * ai / inertia[i])
               + (0.0 if fixed[j] else aj * aj / inertia[j]))
@@ -380,9 +361,9 @@ def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
                 err[2] = -1 - w                    # walls reported as -1 - wall index
                 return
             a = r - 0.5 * overlap
-            vrx = vel[i, 0] - a * (angvel[i, 1] * nz - angvel[i, 2] * ny) - wvel[w, 0]
-            vry = vel[i, 1] - a * (angvel[i, 2] * nx - angvel[i, 0] * nz) - wvel[w, 1]
-            vrz = vel[i, 2] - a * (angvel[i, 0] * ny - angvel[i, 1] * nx) - wvel[w, 2]
+            vrx, vry, vrz = wall_relative_velocity(
+                (vel[i, 0], vel[i, 1], vel[i, 2]), (angvel[i, 0], angvel[i, 1], angvel[i, 2]),
+                (wvel[w, 0], wvel[w, 1], wvel[w, 2]), nx, ny, nz, a)
             kn, ks = ball_wall_stiffness(r, emod, ks_over_kn, kn_const, ks_const)
             mc = mass[i] if wmass[w] <= 0.0 else mass[i] * wmass[w] / (mass[i] + wmass[w])
             cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
@@ -392,22 +373,20 @@ def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
             wshear[i, w, 0] = fsx
             wshear[i, w, 1] = fsy
             wshear[i, w, 2] = fsz
-            fx = (fn + fdn) * nx + fsx + fdx
-            fy = (fn + fdn) * ny + fsy + fdy
-            fz = (fn + fdn) * nz + fsz + fdz
+            fx, fy, fz = total_force(nx, ny, nz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz)
             force[i, 0] += fx
             force[i, 1] += fy
             force[i, 2] += fz
             wforce[w, 0] -= fx
             wforce[w, 1] -= fy
             wforce[w, 2] -= fz
-            torque[i, 0] -= a * (ny * fz - nz * fy)
-            torque[i, 1] -= a * (nz * fx - nx * fz)
-            torque[i, 2] -= a * (nx * fy - ny * fx)
+            cx, cy, cz = normal_cross(nx, ny, nz, fx, fy, fz)
+            torque[i, 0] -= a * cx
+            torque[i, 1] -= a * cy
+            torque[i, 2] -= a * cz
             fmag[i] += math.sqrt(fx * fx + fy * fy + fz * fz)
-            strain += 0.5 * fn * fn / kn + 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
-            vn = vrx * nx + vry * ny + vrz * nz
-            e_dash = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+            strain += spring_energy(fn, fsx, fsy, fsz, kn, ks)
+            e_dash = dashpot_power(nx, ny, nz, vrx, vry, vrz, fdn, fdx, fdy, fdz) * dt
             im = ((0.0 if fixed[i] else 1.0 / mass[i])
                   + (1.0 / wmass[w] if wmass[w] > 0.0 else 0.0))
             ir = 0.0 if fixed[i] else a * a / inertia[i]

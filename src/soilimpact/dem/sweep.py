@@ -87,7 +87,15 @@ from .batches import (
     pair_state_power,
     wall_power_call,
 )
-from .contact import linear_cbond
+from .contact import (
+    contact_arms,
+    dashpot_power,
+    linear_cbond,
+    normal_cross,
+    relative_velocity,
+    total_force,
+    wall_relative_velocity,
+)
 from .contact_lists import (
     BALL_BLOCK,
     BS_II,
@@ -173,21 +181,11 @@ def cross_group(xlist, xg, g0, g1, xbuf, pairs, law, bs, dt, mof, acc, final):
         overlap = rsum - d
         if overlap > mof * min(ri, rj) or d == 0.0:
             return p
-        nx = dx / d
-        ny = dy / d
-        nz = dz / d
-        ai = ri - 0.5 * overlap
-        aj = rj - 0.5 * overlap
-        vix = bs[i, 3] + ai * (bs[i, 7] * nz - bs[i, 8] * ny)
-        viy = bs[i, 4] + ai * (bs[i, 8] * nx - bs[i, 6] * nz)
-        viz = bs[i, 5] + ai * (bs[i, 6] * ny - bs[i, 7] * nx)
-        vjx = bs[j, 3] - aj * (bs[j, 7] * nz - bs[j, 8] * ny)
-        vjy = bs[j, 4] - aj * (bs[j, 8] * nx - bs[j, 6] * nz)
-        vjz = bs[j, 5] - aj * (bs[j, 6] * ny - bs[j, 7] * nx)
+        nx, ny, nz, ai, aj = contact_arms(dx, dy, dz, d, ri, rj, overlap)
+        vrx, vry, vrz = relative_velocity(
+            (bs[i, 3], bs[i, 4], bs[i, 5]), (bs[i, 6], bs[i, 7], bs[i, 8]),
+            (bs[j, 3], bs[j, 4], bs[j, 5]), (bs[j, 6], bs[j, 7], bs[j, 8]), nx, ny, nz, ai, aj)
         kn, ks, cn, cs = pair_constants(ri, rj, bs[i, BS_M], bs[j, BS_M], law)
-        vrx = vjx - vix
-        vry = vjy - viy
-        vrz = vjz - viz
         fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
             nx, ny, nz, overlap, vrx, vry, vrz, pair_shear[p, 0], pair_shear[p, 1],
             pair_shear[p, 2], bonded, kn, ks, cn, cs, fric, dp_mode, (tenf, shearf,
@@ -197,12 +195,8 @@ def cross_group(xlist, xg, g0, g1, xbuf, pairs, law, bs, dt, mof, acc, final):
         pair_shear[p, 2] = fsz
         pair_fn[p] = fn
         pair_bonded[p] = bnew
-        fx = (fn + fdn) * nx + fsx + fdx
-        fy = (fn + fdn) * ny + fsy + fdy
-        fz = (fn + fdn) * nz + fsz + fdz
-        cx = ny * fz - nz * fy
-        cy = nz * fx - nx * fz
-        cz = nx * fy - ny * fx
+        fx, fy, fz = total_force(nx, ny, nz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz)
+        cx, cy, cz = normal_cross(nx, ny, nz, fx, fy, fz)
         fm = math.sqrt(fx * fx + fy * fy + fz * fz) if final else 0.0
         acc[j, 0] += fx
         acc[j, 1] += fy
@@ -211,8 +205,7 @@ def cross_group(xlist, xg, g0, g1, xbuf, pairs, law, bs, dt, mof, acc, final):
         acc[j, 4] -= aj * cy
         acc[j, 5] -= aj * cz
         acc[j, 6] += fm
-        vn = vrx * nx + vry * ny + vrz * nz
-        e_dash = -(fdn * vn + fdx * vrx + fdy * vry + fdz * vrz) * dt
+        e_dash = dashpot_power(nx, ny, nz, vrx, vry, vrz, fdn, fdx, fdy, fdz) * dt
         im = bs[i, BS_MIM] + bs[j, BS_MIM]
         ir = ai * ai * bs[i, BS_MII] + aj * aj * bs[j, BS_MII]
         xbuf[k, 0] = fx
@@ -456,24 +449,20 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                     overlap = rsum - d
                     if overlap > mof * min(ri, rj) or d == 0.0:
                         return changes, 0.0, ERR_OVERLAP, i, j
-                    nx = dx / d
-                    ny = dy / d
-                    nz = dz / d
-                    ai = ri - 0.5 * overlap            # centre -> contact point distances
-                    aj = rj - 0.5 * overlap
-                    vix = bs[i, 3] + ai * (bs[i, 7] * nz - bs[i, 8] * ny)
-                    viy = bs[i, 4] + ai * (bs[i, 8] * nx - bs[i, 6] * nz)
-                    viz = bs[i, 5] + ai * (bs[i, 6] * ny - bs[i, 7] * nx)
-                    vjx = bs[j, 3] - aj * (bs[j, 7] * nz - bs[j, 8] * ny)
-                    vjy = bs[j, 4] - aj * (bs[j, 8] * nx - bs[j, 6] * nz)
-                    vjz = bs[j, 5] - aj * (bs[j, 6] * ny - bs[j, 7] * nx)
+                    # the normal, the centre -> contact point distances, the velocity of j
+                    # relative to i at the contact point
+                    nx, ny, nz, ai, aj = contact_arms(dx, dy, dz, d, ri, rj, overlap)
+                    vrx, vry, vrz = relative_velocity(
+                        (bs[i, 3], bs[i, 4], bs[i, 5]), (bs[i, 6], bs[i, 7], bs[i, 8]),
+                        (bs[j, 3], bs[j, 4], bs[j, 5]), (bs[j, 6], bs[j, 7], bs[j, 8]),
+                        nx, ny, nz, ai, aj)
                     buf[F_NX * KS + k] = nx
                     buf[F_NY * KS + k] = ny
                     buf[F_NZ * KS + k] = nz
                     buf[F_OV * KS + k] = overlap
-                    buf[F_VX * KS + k] = vjx - vix
-                    buf[F_VY * KS + k] = vjy - viy
-                    buf[F_VZ * KS + k] = vjz - viz
+                    buf[F_VX * KS + k] = vrx
+                    buf[F_VY * KS + k] = vry
+                    buf[F_VZ * KS + k] = vrz
                     buf[F_SX * KS + k] = pair_shear[p, 0]
                     buf[F_SY * KS + k] = pair_shear[p, 1]
                     buf[F_SZ * KS + k] = pair_shear[p, 2]
@@ -616,12 +605,12 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                         buf[F_NY * KS + k] = ny
                         buf[F_NZ * KS + k] = nz
                         buf[F_OV * KS + k] = overlap
-                        buf[F_VX * KS + k] = (bs[b, 3] - a * (bs[b, 7] * nz - bs[b, 8] * ny)
-                                              - wvel[w, 0])
-                        buf[F_VY * KS + k] = (bs[b, 4] - a * (bs[b, 8] * nx - bs[b, 6] * nz)
-                                              - wvel[w, 1])
-                        buf[F_VZ * KS + k] = (bs[b, 5] - a * (bs[b, 6] * ny - bs[b, 7] * nx)
-                                              - wvel[w, 2])
+                        vrx, vry, vrz = wall_relative_velocity(
+                            (bs[b, 3], bs[b, 4], bs[b, 5]), (bs[b, 6], bs[b, 7], bs[b, 8]),
+                            (wvel[w, 0], wvel[w, 1], wvel[w, 2]), nx, ny, nz, a)
+                        buf[F_VX * KS + k] = vrx
+                        buf[F_VY * KS + k] = vry
+                        buf[F_VZ * KS + k] = vrz
                         buf[F_SX * KS + k] = wshear[b, w, 0]
                         buf[F_SY * KS + k] = wshear[b, w, 1]
                         buf[F_SZ * KS + k] = wshear[b, w, 2]
