@@ -171,6 +171,27 @@ def walls_dashpot_power(wfn, walls, balls, law, dt):
     return total
 
 
+@njit(cache=True, inline="always")
+def pair_law(p, pair_shear, pair_fn, pair_bonded, n, overlap, vr, bonded, k, fric, dp_mode,
+             strengths, dt):
+    """contact.linear_cbond of pair p from its stored shear force, its new state (shear
+    force, linear normal force, bond flag) stored back; returns (fn, fs, fd: normal and shear
+    parts, slip and bond energies). n, vr: the normal and the relative velocity, k: (kn, ks,
+    cn, cs), strengths: (tenf, shearf, shear_limited); 3-tuples otherwise."""
+    nx, ny, nz = n
+    vrx, vry, vrz = vr
+    kn, ks, cn, cs = k
+    fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
+        nx, ny, nz, overlap, vrx, vry, vrz, pair_shear[p, 0], pair_shear[p, 1],
+        pair_shear[p, 2], bonded, kn, ks, cn, cs, fric, dp_mode, strengths, dt)
+    pair_shear[p, 0] = fsx
+    pair_shear[p, 1] = fsy
+    pair_shear[p, 2] = fsz
+    pair_fn[p] = fn
+    pair_bonded[p] = bnew
+    return fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip, d_bond
+
+
 @njit(cache=True)
 def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
     """Every pair of the Verlet list (bundles.Pairs) on the balls (bundles.Balls), with the
@@ -247,15 +268,9 @@ def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
         kn, ks = ball_ball_stiffness(ri, rj, emod, ks_over_kn, kn_const, ks_const)
         mc = mass[i] * mass[j] / (mass[i] + mass[j])
         cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
-        fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
-            nx, ny, nz, overlap, vrx, vry, vrz, pair_shear[p, 0], pair_shear[p, 1],
-            pair_shear[p, 2], bonded, kn, ks, cn, cs, fric, dp_mode, (tenf, shearf,
-                                                                     shear_limited), dt)
-        pair_shear[p, 0] = fsx
-        pair_shear[p, 1] = fsy
-        pair_shear[p, 2] = fsz
-        pair_fn[p] = fn
-        pair_bonded[p] = bnew
+        fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip, d_bond = pair_law(
+            p, pair_shear, pair_fn, pair_bonded, (nx, ny, nz), overlap, (vrx, vry, vrz), bonded,
+            (kn, ks, cn, cs), fric, dp_mode, (tenf, shearf, shear_limited), dt)
         fx, fy, fz = total_force(nx, ny, nz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz)
         force[j, 0] += fx
         force[j, 1] += fy

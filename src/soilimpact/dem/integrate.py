@@ -17,6 +17,16 @@ from .contact import ball_ball_stiffness, ball_wall_stiffness, dashpot_coefficie
 from .forces import ERR_NONFINITE
 
 
+@njit(cache=True, inline="always")
+def damped(f, v, local_damping, dt):
+    """A force (or torque) f with local damping against the velocity (spin) v, and the
+    energy the damping took in the step (0.0 where it does not act: e - 0.0 is e)."""
+    if local_damping > 0.0 and v != 0.0:
+        fd = -local_damping * abs(f) * (1.0 if v > 0.0 else -1.0)
+        return f + fd, fd * v * dt
+    return f, 0.0
+
+
 @njit(cache=True)
 def integrate_balls(pos, vel, angvel, force, torque, mass, inertia, fixed, body, gravity,
                     local_damping, dt, energy, err):
@@ -40,20 +50,16 @@ def integrate_balls(pos, vel, angvel, force, torque, mass, inertia, fixed, body,
         for k in range(3):
             f = force[i, k] + m * gravity[k]
             v = vel[i, k]
-            if local_damping > 0.0 and v != 0.0:
-                fd = -local_damping * abs(f) * (1.0 if v > 0.0 else -1.0)
-                e_local -= fd * v * dt
-                f += fd
+            f, de = damped(f, v, local_damping, dt)
+            e_local -= de
             v += f * inv_m * dt
             e_grav += m * gravity[k] * v * dt
             vel[i, k] = v
             pos[i, k] += v * dt
             t = torque[i, k]
             w = angvel[i, k]
-            if local_damping > 0.0 and w != 0.0:
-                td = -local_damping * abs(t) * (1.0 if w > 0.0 else -1.0)
-                e_local -= td * w * dt
-                t += td
+            t, de = damped(t, w, local_damping, dt)
+            e_local -= de
             angvel[i, k] = w + t * inv_i * dt
         if not (math.isfinite(vel[i, 0]) and math.isfinite(vel[i, 1])
                 and math.isfinite(vel[i, 2])):

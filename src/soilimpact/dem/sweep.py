@@ -90,7 +90,6 @@ from .batches import (
 from .contact import (
     contact_arms,
     dashpot_power,
-    linear_cbond,
     normal_cross,
     relative_velocity,
     total_force,
@@ -111,7 +110,8 @@ from .contact_lists import (
     far_threshold,
     merge_back,
 )
-from .forces import ERR_NONFINITE, ERR_OVERLAP, dashpot_du_term
+from .forces import ERR_NONFINITE, ERR_OVERLAP, dashpot_du_term, pair_law
+from .integrate import damped
 from .intrinsics import prefetch
 from .walls import wall_contact
 
@@ -186,15 +186,9 @@ def cross_group(xlist, xg, g0, g1, xbuf, pairs, law, bs, dt, mof, acc, final):
             (bs[i, 3], bs[i, 4], bs[i, 5]), (bs[i, 6], bs[i, 7], bs[i, 8]),
             (bs[j, 3], bs[j, 4], bs[j, 5]), (bs[j, 6], bs[j, 7], bs[j, 8]), nx, ny, nz, ai, aj)
         kn, ks, cn, cs = pair_constants(ri, rj, bs[i, BS_M], bs[j, BS_M], law)
-        fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
-            nx, ny, nz, overlap, vrx, vry, vrz, pair_shear[p, 0], pair_shear[p, 1],
-            pair_shear[p, 2], bonded, kn, ks, cn, cs, fric, dp_mode, (tenf, shearf,
-                                                                     shear_limited), dt)
-        pair_shear[p, 0] = fsx
-        pair_shear[p, 1] = fsy
-        pair_shear[p, 2] = fsz
-        pair_fn[p] = fn
-        pair_bonded[p] = bnew
+        fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip, d_bond = pair_law(
+            p, pair_shear, pair_fn, pair_bonded, (nx, ny, nz), overlap, (vrx, vry, vrz), bonded,
+            (kn, ks, cn, cs), fric, dp_mode, (tenf, shearf, shear_limited), dt)
         fx, fy, fz = total_force(nx, ny, nz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz)
         cx, cy, cz = normal_cross(nx, ny, nz, fx, fy, fz)
         fm = math.sqrt(fx * fx + fy * fy + fz * fz) if final else 0.0
@@ -730,20 +724,16 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                         for k in range(3):
                             f = (fx if k == 0 else (fy if k == 1 else fz)) + m * gravity[k]
                             v = bs[b, BS_V + k]
-                            if local_damping > 0.0 and v != 0.0:
-                                fd = -local_damping * abs(f) * (1.0 if v > 0.0 else -1.0)
-                                e_local -= fd * v * dt
-                                f += fd
+                            f, de = damped(f, v, local_damping, dt)
+                            e_local -= de
                             v += f * inv_m * dt
                             e_grav += m * gravity[k] * v * dt
                             bs[b, BS_V + k] = v
                             bs[b, BS_X + k] += v * dt
                             t = tx if k == 0 else (ty if k == 1 else tz)
                             om = bs[b, BS_W + k]
-                            if local_damping > 0.0 and om != 0.0:
-                                td = -local_damping * abs(t) * (1.0 if om > 0.0 else -1.0)
-                                e_local -= td * om * dt
-                                t += td
+                            t, de = damped(t, om, local_damping, dt)
+                            e_local -= de
                             bs[b, BS_W + k] = om + t * inv_i * dt
                         if ecode == 0 and not (math.isfinite(bs[b, 3]) and math.isfinite(bs[b, 4])
                                                and math.isfinite(bs[b, 5])):
