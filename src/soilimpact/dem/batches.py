@@ -76,6 +76,14 @@ def wall_power_call(overlap, nx, ny, nz, r, v, w, wv, kn, ks, cn, cs, fric, dp_m
 
 
 @njit(cache=True, inline="always")
+def law_inputs(buf, k):
+    """Lane k's normal, overlap and relative velocity from the buffer (law_batch and
+    law_fallback)."""
+    return (buf[F_NX * KS + k], buf[F_NY * KS + k], buf[F_NZ * KS + k], buf[F_OV * KS + k],
+            buf[F_VX * KS + k], buf[F_VY * KS + k], buf[F_VZ * KS + k])
+
+
+@njit(cache=True, inline="always")
 def store_law(buf, k, nx, ny, nz, vrx, vry, vrz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz,
               d_slip, d_bond, dt):
     """The law's results for lane k into the buffer: the total force F on piece 2, n x F,
@@ -104,13 +112,7 @@ def law_batch(n, buf, dp_mode, dt):
     ``linear_unbonded``, the total force F on piece 2, n x F, the energy terms, and
     O_FLAG = FLAG_FALLBACK where kn * overlap <= 0 (the caller redoes those lanes)."""
     for k in range(n):
-        nx = buf[F_NX * KS + k]
-        ny = buf[F_NY * KS + k]
-        nz = buf[F_NZ * KS + k]
-        overlap = buf[F_OV * KS + k]
-        vrx = buf[F_VX * KS + k]
-        vry = buf[F_VY * KS + k]
-        vrz = buf[F_VZ * KS + k]
+        nx, ny, nz, overlap, vrx, vry, vrz = law_inputs(buf, k)
         kn = buf[F_KN * KS + k]
         fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip = linear_unbonded(
             nx, ny, nz, overlap, vrx, vry, vrz, buf[F_SX * KS + k], buf[F_SY * KS + k],
@@ -196,14 +198,9 @@ def pair_law_batch(n, buf, law, dt):
 def law_fallback(k, buf, bonded, tenf, shearf, shear_limited, dp_mode, dt):
     """Lane k again with the full ``contact.linear_cbond`` (bonded contacts, kn * overlap
     <= 0); returns the new bond flag."""
-    nx = buf[F_NX * KS + k]
-    ny = buf[F_NY * KS + k]
-    nz = buf[F_NZ * KS + k]
-    vrx = buf[F_VX * KS + k]
-    vry = buf[F_VY * KS + k]
-    vrz = buf[F_VZ * KS + k]
+    nx, ny, nz, overlap, vrx, vry, vrz = law_inputs(buf, k)
     fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
-        nx, ny, nz, buf[F_OV * KS + k], vrx, vry, vrz, buf[F_SX * KS + k], buf[F_SY * KS + k],
+        nx, ny, nz, overlap, vrx, vry, vrz, buf[F_SX * KS + k], buf[F_SY * KS + k],
         buf[F_SZ * KS + k], bonded, buf[F_KN * KS + k], buf[F_KS * KS + k],
         buf[F_CN * KS + k], buf[F_CS * KS + k], buf[F_FR * KS + k], dp_mode,
         (tenf, shearf, shear_limited), dt)

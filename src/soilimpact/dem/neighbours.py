@@ -26,6 +26,18 @@ Grid = namedtuple("Grid", ["dense", "cstart", "skeys", "order", "sp", "cx", "cy"
                            "ny", "nz"])
 
 
+@njit(cache=True, inline="always")
+def bucket_starts(keys, nbuckets):
+    """A counting sort's offsets: start[k] the first slot of bucket k (start[nbuckets] the
+    number of keys), and a copy of start[:-1] to fill the slots with."""
+    start = np.zeros(nbuckets + 1, np.int64)
+    for t in range(keys.shape[0]):
+        start[keys[t] + 1] += 1
+    for k in range(nbuckets):
+        start[k + 1] += start[k]
+    return start, start[:-1].copy()
+
+
 @njit(cache=True)
 def _bin(pos, radius, members, lo, inv_h, nx, ny, nz):
     """Cell coordinates of every ball in the grid (lo, 1 / inv_h, nx x ny x nz) and the
@@ -49,12 +61,7 @@ def _bin(pos, radius, members, lo, inv_h, nx, ny, nz):
     ncell = nx * ny * nz
     dense = ncell <= 4 * nm + 4096
     if dense:
-        cstart = np.zeros(ncell + 1, np.int64)
-        for t in range(nm):
-            cstart[keys[t] + 1] += 1
-        for k in range(ncell):
-            cstart[k + 1] += cstart[k]
-        fill = cstart[:-1].copy()
+        cstart, fill = bucket_starts(keys, ncell)
         order = np.empty(nm, np.int64)
         for t in range(nm):
             order[fill[keys[t]]] = members[t]
@@ -95,12 +102,7 @@ def _grid_dims(pos, members, h):
 def _sort_pairs(pair_i, pair_j, n):
     """Sort pairs (i < j) by (i, j): a counting sort by i, then j within each i."""
     m = pair_i.shape[0]
-    start = np.zeros(n + 1, np.int64)
-    for p in range(m):
-        start[pair_i[p] + 1] += 1
-    for k in range(n):
-        start[k + 1] += start[k]
-    fill = start[:-1].copy()
+    start, fill = bucket_starts(pair_i, n)
     out_i = np.empty(m, np.int64)
     out_j = np.empty(m, np.int64)
     for p in range(m):

@@ -25,7 +25,7 @@ from .bundles import Window
 from .contact_lists import BALL_BLOCK, block_displacements, classify, pack_balls, unpack_balls
 from .forces import ERR_OVERLAP
 from .intrinsics import atomic_add, atomic_cas, atomic_load, atomic_store, cpu_relax, cycle_counter
-from .serial import NEED_NONE, contacts_dashpot_power, finish_step, strain_energy
+from .serial import NEED_NONE, contacts_dashpot_power, finish_step, serial_cycle, strain_energy
 from .sweep import NX, cross_group, range_step
 
 # Threads on a shared machine: a cycle in parallel lasts as long as its slowest range,
@@ -493,22 +493,11 @@ def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, 
         else:
             # the whole sweep on this thread, as advance_serial: the same bits
             c_start = cycle_counter()
-            final = s == n - 1
             nl[0] += 1
-            changes, d2max, ecode, e1, e2 = range_step(
-                0, nb, nb, final, dnow[0], xlist0, xbuf0, pe, be, wout, balls, walls, pairs, sc,
-                law, control)
-            if ecode != 0:
-                err[0] = ecode
-                err[1] = e1
-                err[2] = e2
-                if ecode == ERR_OVERLAP:
-                    unpack_balls(bs, pos, vel, angvel)
-                    return s, NEED_NONE
-            wsum = final or ecode != 0             # the walls' forces (see finish_step)
-            need, dnow[0] = finish_step(energy, pe, be, wout, d2max, wsum, balls, clumps, walls,
-                                        sc, control)
-            if ecode != 0:
+            ok, need, d2 = serial_cycle(s == n - 1, dnow[0], xlist0, xbuf0, pe, be, wout, balls,
+                                        clumps, walls, pairs, sc, law, control, energy, err)
+            dnow[0] = d2
+            if not ok:
                 unpack_balls(bs, pos, vel, angvel)
                 return s, NEED_NONE
             tstep[(s - wstart) % tstep.shape[0]] = cycle_counter() - c_start

@@ -242,6 +242,28 @@ def contacts_dashpot_power(pairs, sc, law, wout, walls, with_walls, dt):
     return total
 
 
+@njit(cache=True, inline="always")
+def serial_cycle(final, d2now, xlist, xbuf, pe, be, wout, balls, clumps, walls, pairs, sc, law,
+                 control, energy, err):
+    """One cycle of every ball on the calling thread: range_step over all of them, then
+    finish_step (advance_serial, and parallel.advance_parallel's serial cycles). Returns (ok:
+    False where an error stopped the cycle, err set; NEED_*, the largest squared
+    displacement since the last rebuild)."""
+    nb = balls.pos.shape[0]
+    _, d2max, ecode, e1, e2 = range_step(0, nb, nb, final, d2now, xlist, xbuf, pe, be, wout,
+                                         balls, walls, pairs, sc, law, control)
+    if ecode != 0:
+        err[0] = ecode
+        err[1] = e1
+        err[2] = e2
+        if ecode == ERR_OVERLAP:
+            return False, NEED_NONE, d2now
+    wsum = final or ecode != 0                 # the walls' forces (see finish_step)
+    need, d2 = finish_step(energy, pe, be, wout, d2max, wsum, balls, clumps, walls, sc,
+                           control)
+    return ecode == 0, need, d2
+
+
 @njit(cache=True, nogil=True)
 def advance_serial(n, balls, clumps, walls, pairs, sc, law, control, energy, err):
     """Run up to n cycles on the calling thread; returns (cycles done, NEED_*). The bundles
@@ -274,20 +296,9 @@ def advance_serial(n, balls, clumps, walls, pairs, sc, law, control, energy, err
     done = 0
     need = NEED_NONE
     for s in range(n):
-        final = s == n - 1
-        changes, d2max, ecode, e1, e2 = range_step(0, nb, nb, final, d2now, xlist, xbuf, pe, be,
-                                                   wout, balls, walls, pairs, sc, law, control)
-        if ecode != 0:
-            err[0] = ecode
-            err[1] = e1
-            err[2] = e2
-            if ecode == ERR_OVERLAP:
-                unpack_balls(bs, pos, vel, angvel)
-                return s, NEED_NONE
-        wsum = final or ecode != 0                 # the walls' forces (see finish_step)
-        need, d2now = finish_step(energy, pe, be, wout, d2max, wsum, balls, clumps, walls, sc,
-                                  control)
-        if ecode != 0:
+        ok, need, d2now = serial_cycle(s == n - 1, d2now, xlist, xbuf, pe, be, wout, balls,
+                                       clumps, walls, pairs, sc, law, control, energy, err)
+        if not ok:
             unpack_balls(bs, pos, vel, angvel)
             return s, NEED_NONE
         done = s + 1
