@@ -3,7 +3,7 @@
 The sweep (sweep.py) gathers the geometry of a batch of contacts into a buffer; the law is
 then evaluated over the whole batch in loops that LLVM vectorizes (``law_batch``: the
 branch-free form ``contact.linear_unbonded`` of the law; ``pair_constants_batch``: the
-ball-ball constants of ``contact.ball_ball_stiffness`` and ``contact.dashpot_coefficients``),
+ball-ball constants of ``contact.pair_constants``),
 and the lanes that form does not cover (bonded contacts, kn * overlap <= 0) are redone by
 ``contact.linear_cbond`` itself (``law_fallback``). Same operations on the same operands as
 the reference loop (forces.py), so the same bits.
@@ -14,12 +14,11 @@ line from the sweep's rare branches.
 from numba import njit
 
 from .contact import (
-    ball_ball_stiffness,
-    dashpot_coefficients,
     dashpot_power,
     linear_cbond,
     linear_unbonded,
     normal_cross,
+    pair_constants,
     total_force,
 )
 from .forces import dashpot_du_term, pair_dashpot_power, wall_dashpot_power
@@ -44,16 +43,6 @@ NF = 38
 FLAG_FALLBACK = 1.0     # not an unbonded contact with kn * overlap > 0: the full law
 
 
-@njit(cache=True, inline="always")
-def pair_constants(ri, rj, mi, mj, law):
-    """kn, ks, cn, cs of a ball pair, by the expressions of forces.pair_forces (law: the
-    bundles.LawParams)."""
-    kn, ks = ball_ball_stiffness(ri, rj, law.emod, law.ks_over_kn, law.kn_const, law.ks_const)
-    mc = mi * mj / (mi + mj)
-    cn, cs = dashpot_coefficients(mc, kn, ks, law.beta_n, law.beta_s, law.gamma_n)
-    return kn, ks, cn, cs
-
-
 @njit(cache=True)
 def pair_state_power(dx, dy, dz, ri, rj, mi, mj, vi, wi, vj, wj, fs, bonded, law, dt):
     """forces.pair_dashpot_power, out of line: a rare branch of the loops (inlined, its code
@@ -76,6 +65,21 @@ def wall_power_call(overlap, nx, ny, nz, r, v, w, wv, kn, ks, cn, cs, fric, dp_m
 
 
 @njit(cache=True, inline="always")
+def put3(buf, f, k, x, y, z):
+    """A vector's x, y, z into the fields f, f + 1, f + 2 of lane k (F_NX, F_VX, F_SX, O_FX,
+    O_CX, O_SX: the rows of a vector's components are consecutive)."""
+    buf[f * KS + k] = x
+    buf[(f + 1) * KS + k] = y
+    buf[(f + 2) * KS + k] = z
+
+
+@njit(cache=True, inline="always")
+def get3(buf, f, k):
+    """The vector in the fields f, f + 1, f + 2 of lane k (as put3)."""
+    return buf[f * KS + k], buf[(f + 1) * KS + k], buf[(f + 2) * KS + k]
+
+
+@njit(cache=True, inline="always")
 def law_inputs(buf, k):
     """Lane k's normal, overlap and relative velocity from the buffer (law_batch and
     law_fallback)."""
@@ -91,15 +95,9 @@ def store_law(buf, k, nx, ny, nz, vrx, vry, vrz, fn, fsx, fsy, fsz, fdn, fdx, fd
     (law_batch and law_fallback)."""
     fx, fy, fz = total_force(nx, ny, nz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz)
     cx, cy, cz = normal_cross(nx, ny, nz, fx, fy, fz)
-    buf[O_FX * KS + k] = fx
-    buf[O_FY * KS + k] = fy
-    buf[O_FZ * KS + k] = fz
-    buf[O_CX * KS + k] = cx
-    buf[O_CY * KS + k] = cy
-    buf[O_CZ * KS + k] = cz
-    buf[O_SX * KS + k] = fsx
-    buf[O_SY * KS + k] = fsy
-    buf[O_SZ * KS + k] = fsz
+    put3(buf, O_FX, k, fx, fy, fz)
+    put3(buf, O_CX, k, cx, cy, cz)
+    put3(buf, O_SX, k, fsx, fsy, fsz)
     buf[O_FN * KS + k] = fn
     buf[O_DASH * KS + k] = dashpot_power(nx, ny, nz, vrx, vry, vrz, fdn, fdx, fdy, fdz) * dt
     buf[O_SLIP * KS + k] = d_slip
@@ -154,15 +152,11 @@ def pair_constants_batch(n, buf, law):
     benchmark workloads' law) ``ball_ball_stiffness`` returns (kn_const, ks_const) and the
     terms 2 * 0 * sqrt(m_c k) of ``dashpot_coefficients`` are exactly +0: they are not
     formed, the same bits with two square roots and a division fewer per contact."""
-    emod = law.emod
-    ks_over_kn = law.ks_over_kn
-    kn_const = law.kn_const
-    ks_const = law.ks_const
-    beta_n = law.beta_n
-    beta_s = law.beta_s
-    gamma_n = law.gamma_n
     fric = law.fric
-    if kn_const > 0.0 and beta_n == 0.0 and beta_s == 0.0:
+    if law.kn_const > 0.0 and law.beta_n == 0.0 and law.beta_s == 0.0:
+        kn_const = law.kn_const
+        ks_const = law.ks_const
+        gamma_n = law.gamma_n
         for k in range(n):
             mi = buf[R_MI * KS + k]
             mj = buf[R_MJ * KS + k]
@@ -174,11 +168,8 @@ def pair_constants_batch(n, buf, law):
             buf[F_FR * KS + k] = fric
         return
     for k in range(n):
-        kn, ks = ball_ball_stiffness(buf[R_RI * KS + k], buf[R_RJ * KS + k], emod, ks_over_kn,
-                                     kn_const, ks_const)
-        mi = buf[R_MI * KS + k]
-        mj = buf[R_MJ * KS + k]
-        cn, cs = dashpot_coefficients(mi * mj / (mi + mj), kn, ks, beta_n, beta_s, gamma_n)
+        kn, ks, cn, cs = pair_constants(buf[R_RI * KS + k], buf[R_RJ * KS + k],
+                                        buf[R_MI * KS + k], buf[R_MJ * KS + k], law)
         buf[F_KN * KS + k] = kn
         buf[F_KS * KS + k] = ks
         buf[F_CN * KS + k] = cn

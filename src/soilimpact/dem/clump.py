@@ -15,6 +15,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .rows import add3, set3
+
 
 def principal_frame(inertia_tensor):
     """Principal moments, the body->space quaternion and rotation matrix of a tensor."""
@@ -160,9 +162,7 @@ def integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angv
         ry = pos[i, 1] - bpos[b, 1]
         rz = pos[i, 2] - bpos[b, 2]
         fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]
-        F[b, 0] += fx
-        F[b, 1] += fy
-        F[b, 2] += fz
+        add3(F, b, 0, fx, fy, fz)
         T[b, 0] += ry * fz - rz * fy + torque[i, 0]
         T[b, 1] += rz * fx - rx * fz + torque[i, 1]
         T[b, 2] += rx * fy - ry * fx + torque[i, 2]
@@ -190,9 +190,7 @@ def integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angv
         qh = np.array((h0, h1, h2, h3))
         wh = body_angvel(qh, binertia[b], bangmom[b, 0], bangmom[b, 1], bangmom[b, 2])
         n0, n1, n2, n3 = quat_advance(q[0], q[1], q[2], q[3], wh[0], wh[1], wh[2], dt)
-        bquat[b, 0] = n0
-        bquat[b, 1] = n1
-        bquat[b, 2] = n2
+        set3(bquat, b, 0, n0, n1, n2)
         bquat[b, 3] = n3
     place_pebbles(bpos, bvel, bquat, bangmom, binertia, pos, vel, angvel, body, offset)
 
@@ -211,9 +209,7 @@ def place_pebbles(bpos, bvel, bquat, bangmom, binertia, pos, vel, angvel, body, 
             continue
         q = bquat[b]
         rx, ry, rz = quat_rotate(q[0], q[1], q[2], q[3], offset[i, 0], offset[i, 1], offset[i, 2])
-        pos[i, 0] = bpos[b, 0] + rx
-        pos[i, 1] = bpos[b, 1] + ry
-        pos[i, 2] = bpos[b, 2] + rz
+        set3(pos, i, 0, bpos[b, 0] + rx, bpos[b, 1] + ry, bpos[b, 2] + rz)
         vel[i, 0] = bvel[b, 0] + W[b, 1] * rz - W[b, 2] * ry
         vel[i, 1] = bvel[b, 1] + W[b, 2] * rx - W[b, 0] * rz
         vel[i, 2] = bvel[b, 2] + W[b, 0] * ry - W[b, 1] * rx

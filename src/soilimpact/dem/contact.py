@@ -68,6 +68,26 @@ def dashpot_coefficients(m_contact_kg, kn, ks, beta_n, beta_s, gamma_n=0.0):
 
 
 @njit(cache=True, inline="always")
+def pair_constants(ri, rj, mi, mj, law):
+    """(kn, ks, cn, cs) of a ball pair of radii ri, rj and masses mi, mj under ``law`` (the
+    bundles.LawParams): the stiffnesses and the dashpots of the pair's contact mass."""
+    kn, ks = ball_ball_stiffness(ri, rj, law.emod, law.ks_over_kn, law.kn_const, law.ks_const)
+    mc = mi * mj / (mi + mj)
+    cn, cs = dashpot_coefficients(mc, kn, ks, law.beta_n, law.beta_s, law.gamma_n)
+    return kn, ks, cn, cs
+
+
+@njit(cache=True, inline="always")
+def wall_constants(r, m, wall_mass, law):
+    """(kn, ks, cn, cs) of a ball of radius r and mass m on a wall under ``law``; the contact
+    mass is the ball's against a driven wall (wall_mass <= 0), else the reduced mass."""
+    kn, ks = ball_wall_stiffness(r, law.emod, law.ks_over_kn, law.kn_const, law.ks_const)
+    mc = m if wall_mass <= 0.0 else m * wall_mass / (m + wall_mass)
+    cn, cs = dashpot_coefficients(mc, kn, ks, law.beta_n, law.beta_s, law.gamma_n)
+    return kn, ks, cn, cs
+
+
+@njit(cache=True, inline="always")
 def shear_projection(fsx, fsy, fsz, nx, ny, nz):
     """The stored shear force projected on the current tangent plane, and its squared
     magnitude before and after: (px, py, pz, old2, new2), the first half of

@@ -21,8 +21,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .contact import ball_wall_stiffness, dashpot_coefficients
+from .contact import wall_constants
 from .neighbours import displacement2
+from .rows import set3
 from .walls import wall_in_reach
 
 BALL_BLOCK = 128        # balls per energy block (and granule of the threads' ranges)
@@ -119,8 +120,9 @@ def unpack_balls(bs, pos, vel, angvel):
 
 @njit(cache=True)
 def prepare_walls(wkind, wpoint, wdir, wradius, wextent, wmass, wactive, pos, radius, mass,
-                  wshear, reach, emod, ks_over_kn, beta_n, beta_s, kn_const, ks_const, gamma_n):
-    """Ball-wall candidates within ``reach`` (gap < reach) of the active walls.
+                  wshear, reach, law):
+    """Ball-wall candidates within ``reach`` (gap < reach) of the active walls, their
+    constants under ``law`` (bundles.LawParams).
 
     Returns (bw_ptr (N+1), bw_w (C): the candidate walls of ball b, ascending, are
     bw_w[bw_ptr[b]:bw_ptr[b+1]]; wk (C, 4) = kn, ks, cn, cs; wc_ptr (W+1), wc_idx (C): the
@@ -159,14 +161,8 @@ def prepare_walls(wkind, wpoint, wdir, wradius, wextent, wmass, wactive, pos, ra
                 else:
                     bw_w[c] = w
                     wc_ball[c] = b
-                    kn, ks = ball_wall_stiffness(radius[b], emod, ks_over_kn, kn_const,
-                                                 ks_const)
-                    mc = mass[b] if wmass[w] <= 0.0 else mass[b] * wmass[w] / (mass[b]
-                                                                               + wmass[w])
-                    cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
-                    wk[c, 0] = kn
-                    wk[c, 1] = ks
-                    wk[c, 2] = cn
+                    kn, ks, cn, cs = wall_constants(radius[b], mass[b], wmass[w], law)
+                    set3(wk, c, 0, kn, ks, cn)
                     wk[c, 3] = cs
                     wcount[w + 1] += 1
                     c += 1
@@ -247,9 +243,7 @@ def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr
                 alist[s0 + na] = np.uint32(p)
                 na += 1
                 continue
-            pair_shear[p, 0] = 0.0
-            pair_shear[p, 1] = 0.0
-            pair_shear[p, 2] = 0.0
+            set3(pair_shear, p, 0, 0.0, 0.0, 0.0)
             pair_fn[p] = 0.0
             # the gap less what both balls have moved since the rebuild (FAR_REL)
             ei = math.sqrt(displacement2(bs, pos_ref, i))
@@ -270,9 +264,7 @@ def classify(pair_i, pair_j, pair_shear, pair_fn, pair_bonded, bs, pos_ref, iptr
             for q in range(nf):
                 flist[s0 + q] = fp[order[q]]
                 fgap[s0 + q] = fg[order[q]]
-        nseg[blk, 0] = na
-        nseg[blk, 1] = ni
-        nseg[blk, 2] = reach
+        set3(nseg, blk, 0, na, ni, reach)
         nseg[blk, 3] = 0
         nseg[blk, 4] = nf
     # the larger of a block's reach and the next one's: the rows are prefetched one by one

@@ -310,9 +310,7 @@ class Simulation:
         # rebuild (< skin/2 from pos_ref, twice), a wall < skin/2 before the next wall rebuild
         bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball = prepare_walls(
             m.wkind, m.wpoint_m, m.wdir, m.wradius_m, m.wextent_m, m.wmass_kg, m.wactive,
-            m.pos_m, m.radius_m, m.mass_kg, m.wshear_N, 2.0 * self.skin_m, p.emod_Pa,
-            p.ks_over_kn, p.dp_nratio, p.dp_sratio, p.kn_const_N_m, p.ks_const_N_m,
-            p.gamma_n_per_s)
+            m.pos_m, m.radius_m, m.mass_kg, m.wshear_N, 2.0 * self.skin_m, law_params(p))
         k = self._k
         k.update(bw_ptr=bw_ptr, bw_w=bw_w, wk=wk, wc_ptr=wc_ptr, wc_idx=wc_idx, wc_ball=wc_ball,
                  wall_key=tuple(a.copy() for a in self._wall_key()),

@@ -29,18 +29,18 @@ import math
 from numba import njit
 
 from .contact import (
-    ball_ball_stiffness,
-    ball_wall_stiffness,
     contact_arms,
-    dashpot_coefficients,
     dashpot_power,
     linear_cbond,
     normal_cross,
+    pair_constants,
     relative_velocity,
     spring_energy,
     total_force,
+    wall_constants,
     wall_relative_velocity,
 )
+from .rows import add3, set3, sub3
 from .walls import wall_contact
 
 ERR_OVERLAP = 1
@@ -60,9 +60,7 @@ def pair_dashpot_power(dx, dy, dz, ri, rj, mi, mj, vi, wi, vj, wj, fs, bonded, l
     overlap = ri + rj - d
     nx, ny, nz, ai, aj = contact_arms(dx, dy, dz, d, ri, rj, overlap)
     vrx, vry, vrz = relative_velocity(vi, wi, vj, wj, nx, ny, nz, ai, aj)
-    kn, ks = ball_ball_stiffness(ri, rj, law.emod, law.ks_over_kn, law.kn_const, law.ks_const)
-    cn, cs = dashpot_coefficients(mi * mj / (mi + mj), kn, ks, law.beta_n, law.beta_s,
-                                  law.gamma_n)
+    kn, ks, cn, cs = pair_constants(ri, rj, mi, mj, law)
     r = linear_cbond(nx, ny, nz, overlap, vrx, vry, vrz, fsx, fsy, fsz, bonded, kn, ks, cn,
                      cs, law.fric, law.dp_mode, (law.tenf, law.shearf, law.shear_limited), dt)
     return dashpot_power(nx, ny, nz, vrx, vry, vrz, r[4], r[5], r[6], r[7])
@@ -98,15 +96,9 @@ def wall_dashpot_power(overlap, nx, ny, nz, r, v, w, wv, kn, ks, cn, cs, fric, d
 def pairs_dashpot_power(pairs, sel, balls, law, dt):
     """The sum of pair_dashpot_power over the pairs p with sel[p] != 0, at their state
     (bundles.Pairs, bundles.Balls)."""
-    pair_i = pairs.i
-    pair_j = pairs.j
-    pair_shear = pairs.shear
-    pair_bonded = pairs.bonded
-    pos = balls.pos
-    vel = balls.vel
-    angvel = balls.angvel
-    radius = balls.radius
-    mass = balls.mass
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
+    (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
+     pos_ref) = balls
     total = 0.0
     for p in range(pair_i.shape[0]):
         if sel[p] == 0:
@@ -126,27 +118,9 @@ def pairs_dashpot_power(pairs, sel, balls, law, dt):
 def walls_dashpot_power(wfn, walls, balls, law, dt):
     """The sum of wall_dashpot_power over the ball-wall contacts with wfn != 0
     (bundles.Walls, bundles.Balls)."""
-    wkind = walls.kind
-    wpoint = walls.point
-    wdir = walls.dir
-    wradius = walls.radius
-    wextent = walls.extent
-    wvel = walls.vel
-    wmass = walls.mass
-    wactive = walls.active
-    wfric = walls.fric
-    pos = balls.pos
-    vel = balls.vel
-    angvel = balls.angvel
-    radius = balls.radius
-    mass = balls.mass
-    emod = law.emod
-    ks_over_kn = law.ks_over_kn
-    kn_const = law.kn_const
-    ks_const = law.ks_const
-    beta_n = law.beta_n
-    beta_s = law.beta_s
-    gamma_n = law.gamma_n
+    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear = walls
+    (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
+     pos_ref) = balls
     dp_mode = law.dp_mode
     total = 0.0
     for w in range(wkind.shape[0]):
@@ -160,9 +134,7 @@ def walls_dashpot_power(wfn, walls, balls, law, dt):
                 wkind[w], wpoint[w, 0], wpoint[w, 1], wpoint[w, 2], wdir[w, 0], wdir[w, 1],
                 wdir[w, 2], wradius[w], wextent[w, 0], wextent[w, 1], pos[i, 0], pos[i, 1],
                 pos[i, 2], r)
-            kn, ks = ball_wall_stiffness(r, emod, ks_over_kn, kn_const, ks_const)
-            mc = mass[i] if wmass[w] <= 0.0 else mass[i] * wmass[w] / (mass[i] + wmass[w])
-            cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
+            kn, ks, cn, cs = wall_constants(r, mass[i], wmass[w], law)
             total += wall_dashpot_power(overlap, nx, ny, nz, r,
                                         (vel[i, 0], vel[i, 1], vel[i, 2]),
                                         (angvel[i, 0], angvel[i, 1], angvel[i, 2]),
@@ -172,23 +144,21 @@ def walls_dashpot_power(wfn, walls, balls, law, dt):
 
 
 @njit(cache=True, inline="always")
-def pair_law(p, pair_shear, pair_fn, pair_bonded, n, overlap, vr, bonded, k, fric, dp_mode,
-             strengths, dt):
-    """contact.linear_cbond of pair p from its stored shear force, its new state (shear
-    force, linear normal force, bond flag) stored back; returns (fn, fs, fd: normal and shear
-    parts, slip and bond energies). n, vr: the normal and the relative velocity, k: (kn, ks,
-    cn, cs), strengths: (tenf, shearf, shear_limited); 3-tuples otherwise."""
+def pair_law(p, pairs, n, overlap, vr, bonded, k, law, dt):
+    """contact.linear_cbond of pair p (bundles.Pairs) from its stored shear force, its new
+    state (shear force, linear normal force, bond flag) stored back; returns (fn, fs, fd:
+    normal and shear parts, slip and bond energies). n, vr: the normal and the relative
+    velocity (3-tuples), k: (kn, ks, cn, cs), law: the bundles.LawParams."""
     nx, ny, nz = n
     vrx, vry, vrz = vr
     kn, ks, cn, cs = k
+    shear = pairs.shear
     fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
-        nx, ny, nz, overlap, vrx, vry, vrz, pair_shear[p, 0], pair_shear[p, 1],
-        pair_shear[p, 2], bonded, kn, ks, cn, cs, fric, dp_mode, strengths, dt)
-    pair_shear[p, 0] = fsx
-    pair_shear[p, 1] = fsy
-    pair_shear[p, 2] = fsz
-    pair_fn[p] = fn
-    pair_bonded[p] = bnew
+        nx, ny, nz, overlap, vrx, vry, vrz, shear[p, 0], shear[p, 1], shear[p, 2], bonded, kn,
+        ks, cn, cs, law.fric, law.dp_mode, (law.tenf, law.shearf, law.shear_limited), dt)
+    set3(shear, p, 0, fsx, fsy, fsz)
+    pairs.fn[p] = fn
+    pairs.bonded[p] = bnew
     return fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip, d_bond
 
 
@@ -197,33 +167,9 @@ def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
     """Every pair of the Verlet list (bundles.Pairs) on the balls (bundles.Balls), with the
     law of ``law`` (bundles.LawParams). ran[p]: 1 where the law ran for pair p at the last
     step (the dashpot work's first and last steps of a contact, module docstring)."""
-    pair_i = pairs.i
-    pair_j = pairs.j
-    pair_shear = pairs.shear
-    pair_fn = pairs.fn
-    pair_bonded = pairs.bonded
-    pos = balls.pos
-    vel = balls.vel
-    angvel = balls.angvel
-    radius = balls.radius
-    mass = balls.mass
-    inertia = balls.inertia
-    fixed = balls.fixed
-    force = balls.force
-    torque = balls.torque
-    fmag = balls.fmag
-    emod = law.emod
-    ks_over_kn = law.ks_over_kn
-    kn_const = law.kn_const
-    ks_const = law.ks_const
-    beta_n = law.beta_n
-    beta_s = law.beta_s
-    gamma_n = law.gamma_n
-    fric = law.fric
-    dp_mode = law.dp_mode
-    tenf = law.tenf
-    shearf = law.shearf
-    shear_limited = law.shear_limited
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
+    (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
+     pos_ref) = balls
     strain = 0.0
     dash = 0.0
     slip = 0.0
@@ -247,9 +193,7 @@ def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
                     (vel[j, 0], vel[j, 1], vel[j, 2]),
                     (angvel[j, 0], angvel[j, 1], angvel[j, 2]), (0.0, 0.0, 0.0), 0, law, dt)
                 ran[p] = 0
-            pair_shear[p, 0] = 0.0                 # contact gone: history forgotten
-            pair_shear[p, 1] = 0.0
-            pair_shear[p, 2] = 0.0
+            set3(pair_shear, p, 0, 0.0, 0.0, 0.0)  # contact gone: history forgotten
             pair_fn[p] = 0.0
             continue
         d = math.sqrt(d2)
@@ -265,26 +209,15 @@ def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
             (vel[i, 0], vel[i, 1], vel[i, 2]), (angvel[i, 0], angvel[i, 1], angvel[i, 2]),
             (vel[j, 0], vel[j, 1], vel[j, 2]), (angvel[j, 0], angvel[j, 1], angvel[j, 2]),
             nx, ny, nz, ai, aj)
-        kn, ks = ball_ball_stiffness(ri, rj, emod, ks_over_kn, kn_const, ks_const)
-        mc = mass[i] * mass[j] / (mass[i] + mass[j])
-        cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
+        kn, ks, cn, cs = pair_constants(ri, rj, mass[i], mass[j], law)
         fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip, d_bond = pair_law(
-            p, pair_shear, pair_fn, pair_bonded, (nx, ny, nz), overlap, (vrx, vry, vrz), bonded,
-            (kn, ks, cn, cs), fric, dp_mode, (tenf, shearf, shear_limited), dt)
+            p, pairs, (nx, ny, nz), overlap, (vrx, vry, vrz), bonded, (kn, ks, cn, cs), law, dt)
         fx, fy, fz = total_force(nx, ny, nz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz)
-        force[j, 0] += fx
-        force[j, 1] += fy
-        force[j, 2] += fz
-        force[i, 0] -= fx
-        force[i, 1] -= fy
-        force[i, 2] -= fz
+        add3(force, j, 0, fx, fy, fz)
+        sub3(force, i, 0, fx, fy, fz)
         cx, cy, cz = normal_cross(nx, ny, nz, fx, fy, fz)
-        torque[i, 0] -= ai * cx
-        torque[i, 1] -= ai * cy
-        torque[i, 2] -= ai * cz
-        torque[j, 0] -= aj * cx
-        torque[j, 1] -= aj * cy
-        torque[j, 2] -= aj * cz
+        sub3(torque, i, 0, ai * cx, ai * cy, ai * cz)
+        sub3(torque, j, 0, aj * cx, aj * cy, aj * cz)
         fm = math.sqrt(fx * fx + fy * fy + fz * fz)
         fmag[i] += fm
         fmag[j] += fm
@@ -311,34 +244,9 @@ def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
     bundles.LawParams). wfn[i, w]: the linear normal force of ball i on wall w at the last
     step, 0 when apart (the dashpot work's first and last steps of a contact, module
     docstring)."""
-    wkind = walls.kind
-    wpoint = walls.point
-    wdir = walls.dir
-    wradius = walls.radius
-    wextent = walls.extent
-    wvel = walls.vel
-    wmass = walls.mass
-    wactive = walls.active
-    wfric = walls.fric
-    wforce = walls.force
-    wshear = walls.shear
-    pos = balls.pos
-    vel = balls.vel
-    angvel = balls.angvel
-    radius = balls.radius
-    mass = balls.mass
-    inertia = balls.inertia
-    fixed = balls.fixed
-    force = balls.force
-    torque = balls.torque
-    fmag = balls.fmag
-    emod = law.emod
-    ks_over_kn = law.ks_over_kn
-    kn_const = law.kn_const
-    ks_const = law.ks_const
-    beta_n = law.beta_n
-    beta_s = law.beta_s
-    gamma_n = law.gamma_n
+    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear = walls
+    (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
+     pos_ref) = balls
     dp_mode = law.dp_mode
     strain = 0.0
     dash = 0.0
@@ -356,10 +264,7 @@ def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
                 pos[i, 2], r)
             if overlap <= 0.0:
                 if wfn[i, w] != 0.0:               # its last step was the one before
-                    kn, ks = ball_wall_stiffness(r, emod, ks_over_kn, kn_const, ks_const)
-                    mc = mass[i] if wmass[w] <= 0.0 else mass[i] * wmass[w] / (mass[i]
-                                                                               + wmass[w])
-                    cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
+                    kn, ks, cn, cs = wall_constants(r, mass[i], wmass[w], law)
                     dash += 0.25 * dt * wall_dashpot_power(
                         overlap, nx, ny, nz, r, (vel[i, 0], vel[i, 1], vel[i, 2]),
                         (angvel[i, 0], angvel[i, 1], angvel[i, 2]),
@@ -379,9 +284,7 @@ def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
             vrx, vry, vrz = wall_relative_velocity(
                 (vel[i, 0], vel[i, 1], vel[i, 2]), (angvel[i, 0], angvel[i, 1], angvel[i, 2]),
                 (wvel[w, 0], wvel[w, 1], wvel[w, 2]), nx, ny, nz, a)
-            kn, ks = ball_wall_stiffness(r, emod, ks_over_kn, kn_const, ks_const)
-            mc = mass[i] if wmass[w] <= 0.0 else mass[i] * wmass[w] / (mass[i] + wmass[w])
-            cn, cs = dashpot_coefficients(mc, kn, ks, beta_n, beta_s, gamma_n)
+            kn, ks, cn, cs = wall_constants(r, mass[i], wmass[w], law)
             fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
                 nx, ny, nz, overlap, vrx, vry, vrz, wshear[i, w, 0], wshear[i, w, 1],
                 wshear[i, w, 2], 0, kn, ks, cn, cs, wfric[w], dp_mode, (0.0, 0.0, False), dt)
@@ -389,16 +292,10 @@ def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
             wshear[i, w, 1] = fsy
             wshear[i, w, 2] = fsz
             fx, fy, fz = total_force(nx, ny, nz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz)
-            force[i, 0] += fx
-            force[i, 1] += fy
-            force[i, 2] += fz
-            wforce[w, 0] -= fx
-            wforce[w, 1] -= fy
-            wforce[w, 2] -= fz
+            add3(force, i, 0, fx, fy, fz)
+            sub3(wforce, w, 0, fx, fy, fz)
             cx, cy, cz = normal_cross(nx, ny, nz, fx, fy, fz)
-            torque[i, 0] -= a * cx
-            torque[i, 1] -= a * cy
-            torque[i, 2] -= a * cz
+            sub3(torque, i, 0, a * cx, a * cy, a * cz)
             fmag[i] += math.sqrt(fx * fx + fy * fy + fz * fz)
             strain += spring_energy(fn, fsx, fsy, fsz, kn, ks)
             e_dash = dashpot_power(nx, ny, nz, vrx, vry, vrz, fdn, fdx, fdy, fdz) * dt

@@ -219,9 +219,8 @@ def ensure_group(g, stamp, win, pairs, law, bs, dt, mof, acc, final):
     """Cross group g of this cycle done when this returns: computed here if no thread has
     claimed it yet, else waited for (its law never waits for anything). win: the window's
     bundles.Window."""
-    nt = win.nt
-    ctl = win.ctl
-    xgptr = win.xgptr
+    (nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, _xg, xgptr, _xerr, tres, td2, tcyc, tstep,
+     dnow, _xlist, _xbuf, pe, be, wout) = win
     g0 = xgptr[g]
     g1 = xgptr[g + 1]
     if g1 <= g0:
@@ -244,15 +243,8 @@ def run_range(t, stamp, slot, final, win, balls, walls, pairs, sc, law, control)
     which precedes their own terms), then ``range_step`` over its balls up to the first
     block with a cross pair of its own (xbuf), the later ranges' groups, and the rest."""
     c0 = cycle_counter()
-    nt = win.nt
-    ctl = win.ctl
-    bounds = win.bounds
-    xlist = win.xlist
-    xbuf = win.xbuf
-    dnow = win.dnow
-    pe = win.pe
-    be = win.be
-    wout = win.wout
+    (nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr, _tres, _td2, _tcyc, tstep,
+     dnow, xlist, xbuf, pe, be, wout) = win
     pair_i = pairs.i
     bs = sc.bs
     acc = sc.acc
@@ -296,15 +288,8 @@ def finish_cycle(s, stamp, slot, final, win, err, energy, balls, clumps, walls, 
                  control):
     """The serial end of cycle s (as the serial loop: errors, finish_step), then the next
     cycle opened or the window stopped."""
-    nt = win.nt
-    ctl = win.ctl
-    xerr = win.xerr
-    tres = win.tres
-    td2 = win.td2
-    tcyc = win.tcyc
-    tstep = win.tstep
-    dnow = win.dnow
-    med_ser = win.med_ser
+    (nt, s0, _s1, n, _every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc, tstep,
+     dnow, xlist, xbuf, _pe, _be, _wout) = win
     pair_i = pairs.i
     pair_j = pairs.j
     ecode = 0
@@ -365,12 +350,8 @@ def finish_cycle(s, stamp, slot, final, win, err, energy, balls, clumps, walls, 
 @njit(cache=True)
 def window_worker(me, win, err, energy, balls, clumps, walls, pairs, sc, law, control):
     """One thread's part of a window: each cycle, its own range, then any not yet taken."""
-    nt = win.nt
-    n = win.n
-    s0 = win.s0
-    wstart = win.wstart
-    ctl = win.ctl
-    tcyc = win.tcyc
+    (nt, s0, _s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr, tres, td2, tcyc, tstep,
+     dnow, xlist, xbuf, pe, be, wout) = win
     for s in range(s0, win.s1):
         stamp = s - s0 + 1
         while atomic_load(ctl, C_OPEN) < stamp:
@@ -407,17 +388,12 @@ def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, 
                      control, energy, err):
     """``advance_serial`` on ``nthreads`` numba threads (ball ranges, see the module
     docstring): the same bits for any thread count. The bundles as advance_serial's."""
-    pos = balls.pos
-    vel = balls.vel
-    angvel = balls.angvel
-    pos_ref = balls.pos_ref
+    (pos, vel, angvel, force, torque, fmag, _radius, _mass, inertia, _fixed, _body, offset,
+     pos_ref) = balls
     pair_i = pairs.i
     pair_j = pairs.j
-    iptr = sc.iptr
-    bw_ptr = sc.bw_ptr
-    bs = sc.bs
-    bdisp = sc.bdisp
-    nl = sc.nl
+    (wpoint_ref, iptr, _inv, _nseg, _alist, _ilist, _flist, _fgap, bdisp, nl, bw_ptr, _bw_w, _wk,
+     wc_ptr, wc_idx, _wc_ball, bs, _acc, lbuf, nwbuf, gbuf) = sc
     dt = control.dt
     nb = pos.shape[0]
     nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK

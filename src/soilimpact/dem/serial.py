@@ -53,6 +53,7 @@ from .contact_lists import (
 from .forces import ERR_OVERLAP, pair_dashpot_power, wall_dashpot_power
 from .integrate import integrate_walls
 from .neighbours import displacement2
+from .rows import set3
 from .sweep import NX, range_step
 from .walls import wall_contact
 
@@ -72,24 +73,12 @@ def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, co
     it); the others' are summed in the last cycle of a call (``final``), as nothing reads
     them before: a serial loop over all wall candidates (a few thousand in W1) saved per
     cycle."""
-    pos = balls.pos
-    vel = balls.vel
-    angvel = balls.angvel
-    body = balls.body
-    pos_ref = balls.pos_ref
-    wkind = walls.kind
-    wpoint = walls.point
-    wmass = walls.mass
-    wactive = walls.active
-    wforce = walls.force
-    wc_ptr = sc.wc_ptr
-    wc_idx = sc.wc_idx
-    wpoint_ref = sc.wpoint_ref
-    bs = sc.bs
-    bdisp = sc.bdisp
-    gravity = control.gravity
-    dt = control.dt
-    half_skin2 = control.half_skin2
+    (pos, vel, angvel, _force, _torque, fmag, radius, _mass, inertia, fixed, body, _offset,
+     pos_ref) = balls
+    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear = walls
+    (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf) = sc
+    gravity, _local_damping, dt, mof, half_skin2 = control
     pd = 0.0
     ps = 0.0
     pb = 0.0
@@ -122,9 +111,7 @@ def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, co
             sx -= wout[c, 0]
             sy -= wout[c, 1]
             sz -= wout[c, 2]
-        wforce[w, 0] = sx
-        wforce[w, 1] = sy
-        wforce[w, 2] = sz
+        set3(wforce, w, 0, sx, sy, sz)
     if clumps.bmass.shape[0] > 0:
         integrate_bodies(clumps.bpos, clumps.bvel, clumps.bquat, clumps.bangmom, clumps.bmass,
                          clumps.binertia, pos, vel, angvel, balls.force, balls.torque, body,
@@ -156,14 +143,7 @@ def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, co
 def strain_energy(pairs, radius, law, wout, wc_ball, bw_w, wk, wshear):
     """Energy stored in the linear springs of all contacts (pairs, then walls; bundles.Pairs,
     bundles.LawParams)."""
-    pair_i = pairs.i
-    pair_j = pairs.j
-    pair_fn = pairs.fn
-    pair_shear = pairs.shear
-    emod = law.emod
-    ks_over_kn = law.ks_over_kn
-    kn_const = law.kn_const
-    ks_const = law.ks_const
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
     total = 0.0
     npair = pair_fn.shape[0]
     for b0 in range(0, npair, 1024):
@@ -173,8 +153,8 @@ def strain_energy(pairs, radius, law, wout, wc_ball, bw_w, wk, wshear):
             s2 = pair_shear[p, 0] ** 2 + pair_shear[p, 1] ** 2 + pair_shear[p, 2] ** 2
             if fn == 0.0 and s2 == 0.0:
                 continue
-            kn, ks = ball_ball_stiffness(radius[pair_i[p]], radius[pair_j[p]], emod, ks_over_kn,
-                                         kn_const, ks_const)
+            kn, ks = ball_ball_stiffness(radius[pair_i[p]], radius[pair_j[p]], law.emod,
+                                         law.ks_over_kn, law.kn_const, law.ks_const)
             loc += 0.5 * fn * fn / kn + 0.5 * s2 / ks
         total += loc
     loc = 0.0
@@ -193,24 +173,10 @@ def contacts_dashpot_power(pairs, sc, law, wout, walls, with_walls, dt):
     contacts of the last step (wout[:, 3] != 0), at the packed state: a call's opening and
     closing quarters of the dashpot work (forces.py). The bundles of bundles.py: pairs, sc
     (Scratch), law, walls."""
-    pair_i = pairs.i
-    pair_j = pairs.j
-    pair_shear = pairs.shear
-    pair_bonded = pairs.bonded
-    iptr = sc.iptr
-    alist = sc.alist
-    nseg = sc.nseg
-    bs = sc.bs
-    wc_ball = sc.wc_ball
-    bw_w = sc.bw_w
-    wk = sc.wk
-    wkind = walls.kind
-    wpoint = walls.point
-    wdir = walls.dir
-    wradius = walls.radius
-    wextent = walls.extent
-    wvel = walls.vel
-    wfric = walls.fric
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
+    (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf) = sc
+    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear = walls
     total = 0.0
     for blk in range(nseg.shape[0]):
         s0 = iptr[blk * BALL_BLOCK]
@@ -269,13 +235,10 @@ def advance_serial(n, balls, clumps, walls, pairs, sc, law, control, energy, err
     """Run up to n cycles on the calling thread; returns (cycles done, NEED_*). The bundles
     of bundles.py: balls, clumps, walls, pairs (uint32 indices), sc (Scratch), law,
     control."""
-    pos = balls.pos
-    vel = balls.vel
-    angvel = balls.angvel
-    pos_ref = balls.pos_ref
-    bs = sc.bs
-    bdisp = sc.bdisp
-    nl = sc.nl
+    (pos, vel, angvel, force, torque, fmag, _radius, _mass, inertia, _fixed, _body, offset,
+     pos_ref) = balls
+    (wpoint_ref, _iptr, _inv, _nseg, _alist, _ilist, _flist, _fgap, bdisp, nl, bw_ptr, _bw_w, _wk,
+     wc_ptr, wc_idx, _wc_ball, bs, _acc, lbuf, nwbuf, gbuf) = sc
     dt = control.dt
     nb = pos.shape[0]
     nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK

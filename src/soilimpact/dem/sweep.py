@@ -47,15 +47,9 @@ from .batches import (
     F_KN,
     F_KS,
     F_NX,
-    F_NY,
-    F_NZ,
     F_OV,
     F_SX,
-    F_SY,
-    F_SZ,
     F_VX,
-    F_VY,
-    F_VZ,
     KB,
     KS,
     NF,
@@ -68,8 +62,6 @@ from .batches import (
     O_FLAG,
     O_FN,
     O_FX,
-    O_FY,
-    O_FZ,
     O_SLIP,
     O_SX,
     O_SY,
@@ -79,18 +71,20 @@ from .batches import (
     R_RI,
     R_RJ,
     du_batch,
+    get3,
     law_batch,
     law_fallback,
-    pair_constants,
     pair_law_batch,
     pair_power_call,
     pair_state_power,
+    put3,
     wall_power_call,
 )
 from .contact import (
     contact_arms,
     dashpot_power,
     normal_cross,
+    pair_constants,
     relative_velocity,
     total_force,
     wall_relative_velocity,
@@ -113,6 +107,7 @@ from .contact_lists import (
 from .forces import ERR_NONFINITE, ERR_OVERLAP, dashpot_du_term, pair_law
 from .integrate import damped
 from .intrinsics import prefetch
+from .rows import add3, set3, sub3
 from .walls import wall_contact
 
 NX = 14                 # per cross pair: fx fy fz, n x F, ai, aj, |F|, dash, slip, bond, on,
@@ -128,16 +123,7 @@ def cross_group(xlist, xg, g0, g1, xbuf, pairs, law, bs, dt, mof, acc, final):
     that range), in ascending index: the law (as forces.pair_forces), the contribution to j
     scattered into acc, the rest kept in xbuf for i's range. Returns the first pair with an
     overlap error, or -1. pairs, law: bundles.Pairs, bundles.LawParams."""
-    pair_i = pairs.i
-    pair_j = pairs.j
-    pair_shear = pairs.shear
-    pair_fn = pairs.fn
-    pair_bonded = pairs.bonded
-    fric = law.fric
-    dp_mode = law.dp_mode
-    tenf = law.tenf
-    shearf = law.shearf
-    shear_limited = law.shear_limited
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
     for kk in range(g0, g1):
         k = xg[kk]
         if kk + PF_CROSS < g1:
@@ -164,9 +150,7 @@ def cross_group(xlist, xg, g0, g1, xbuf, pairs, law, bs, dt, mof, acc, final):
         d2 = dx * dx + dy * dy + dz * dz
         bonded = pair_bonded[p]
         if bonded == 0 and d2 >= rsum * rsum:
-            pair_shear[p, 0] = 0.0
-            pair_shear[p, 1] = 0.0
-            pair_shear[p, 2] = 0.0
+            set3(pair_shear, p, 0, 0.0, 0.0, 0.0)
             pair_fn[p] = 0.0
             for c in range(NX):
                 xbuf[k, c] = 0.0
@@ -187,27 +171,18 @@ def cross_group(xlist, xg, g0, g1, xbuf, pairs, law, bs, dt, mof, acc, final):
             (bs[j, 3], bs[j, 4], bs[j, 5]), (bs[j, 6], bs[j, 7], bs[j, 8]), nx, ny, nz, ai, aj)
         kn, ks, cn, cs = pair_constants(ri, rj, bs[i, BS_M], bs[j, BS_M], law)
         fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, d_slip, d_bond = pair_law(
-            p, pair_shear, pair_fn, pair_bonded, (nx, ny, nz), overlap, (vrx, vry, vrz), bonded,
-            (kn, ks, cn, cs), fric, dp_mode, (tenf, shearf, shear_limited), dt)
+            p, pairs, (nx, ny, nz), overlap, (vrx, vry, vrz), bonded, (kn, ks, cn, cs), law, dt)
         fx, fy, fz = total_force(nx, ny, nz, fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz)
         cx, cy, cz = normal_cross(nx, ny, nz, fx, fy, fz)
         fm = math.sqrt(fx * fx + fy * fy + fz * fz) if final else 0.0
-        acc[j, 0] += fx
-        acc[j, 1] += fy
-        acc[j, 2] += fz
-        acc[j, 3] -= aj * cx
-        acc[j, 4] -= aj * cy
-        acc[j, 5] -= aj * cz
+        add3(acc, j, 0, fx, fy, fz)
+        sub3(acc, j, 3, aj * cx, aj * cy, aj * cz)
         acc[j, 6] += fm
         e_dash = dashpot_power(nx, ny, nz, vrx, vry, vrz, fdn, fdx, fdy, fdz) * dt
         im = bs[i, BS_MIM] + bs[j, BS_MIM]
         ir = ai * ai * bs[i, BS_MII] + aj * aj * bs[j, BS_MII]
-        xbuf[k, 0] = fx
-        xbuf[k, 1] = fy
-        xbuf[k, 2] = fz
-        xbuf[k, 3] = cx
-        xbuf[k, 4] = cy
-        xbuf[k, 5] = cz
+        set3(xbuf, k, 0, fx, fy, fz)
+        set3(xbuf, k, 3, cx, cy, cz)
         xbuf[k, 6] = ai
         xbuf[k, 7] = aj
         xbuf[k, 8] = fm
@@ -241,49 +216,17 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
     packed rows bs, the lists, the force sums acc), law, control; their fields are read
     into locals here, before the sweep.
     """
-    force = balls.force
-    torque = balls.torque
-    fmag = balls.fmag
-    radius = balls.radius
-    pos_ref = balls.pos_ref
-    wkind = walls.kind
-    wpoint = walls.point
-    wdir = walls.dir
-    wradius = walls.radius
-    wextent = walls.extent
-    wvel = walls.vel
-    wmass = walls.mass
-    wfric = walls.fric
-    wshear = walls.shear
-    pair_i = pairs.i
-    pair_j = pairs.j
-    pair_shear = pairs.shear
-    pair_fn = pairs.fn
-    pair_bonded = pairs.bonded
-    iptr = sc.iptr
-    nseg = sc.nseg
-    alist = sc.alist
-    ilist = sc.ilist
-    flist = sc.flist
-    fgap = sc.fgap
-    bdisp = sc.bdisp
-    lbuf = sc.lbuf
-    nwbuf = sc.nwbuf
-    gbuf = sc.gbuf
-    acc = sc.acc
-    bs = sc.bs
-    bw_ptr = sc.bw_ptr
-    bw_w = sc.bw_w
-    wk = sc.wk
-    wc_ball = sc.wc_ball
+    (pos, _vel, angvel, force, torque, fmag, radius, _mass, inertia, _fixed, body, offset,
+     pos_ref) = balls
+    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear = walls
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
+    (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf) = sc
     tenf = law.tenf
     shearf = law.shearf
     shear_limited = law.shear_limited
     dp_mode = law.dp_mode
-    gravity = control.gravity
-    local_damping = control.local_damping
-    dt = control.dt
-    mof = control.max_overlap_fraction
+    gravity, local_damping, dt, mof, half_skin2 = control
     if hi <= lo:
         return 0, 0.0, 0, 0, 0
     blk0 = lo // BALL_BLOCK
@@ -450,16 +393,10 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                         (bs[i, 3], bs[i, 4], bs[i, 5]), (bs[i, 6], bs[i, 7], bs[i, 8]),
                         (bs[j, 3], bs[j, 4], bs[j, 5]), (bs[j, 6], bs[j, 7], bs[j, 8]),
                         nx, ny, nz, ai, aj)
-                    buf[F_NX * KS + k] = nx
-                    buf[F_NY * KS + k] = ny
-                    buf[F_NZ * KS + k] = nz
+                    put3(buf, F_NX, k, nx, ny, nz)
                     buf[F_OV * KS + k] = overlap
-                    buf[F_VX * KS + k] = vrx
-                    buf[F_VY * KS + k] = vry
-                    buf[F_VZ * KS + k] = vrz
-                    buf[F_SX * KS + k] = pair_shear[p, 0]
-                    buf[F_SY * KS + k] = pair_shear[p, 1]
-                    buf[F_SZ * KS + k] = pair_shear[p, 2]
+                    put3(buf, F_VX, k, vrx, vry, vrz)
+                    put3(buf, F_SX, k, pair_shear[p, 0], pair_shear[p, 1], pair_shear[p, 2])
                     buf[R_RI * KS + k] = ri
                     buf[R_RJ * KS + k] = rj
                     buf[R_MI * KS + k] = bs[i, BS_M]
@@ -484,9 +421,7 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                     blk = i // BALL_BLOCK
                     if blk != cur:
                         if cur >= 0:
-                            pe[cur, 0] = ld
-                            pe[cur, 1] = ls
-                            pe[cur, 2] = lb
+                            set3(pe, cur, 0, ld, ls, lb)
                         cur = blk
                         ld = 0.0
                         ls = 0.0
@@ -494,9 +429,7 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                     t = typ[k]
                     if t == 0:
                         ld += ge[k]
-                        pair_shear[p, 0] = 0.0         # contact gone: history forgotten
-                        pair_shear[p, 1] = 0.0
-                        pair_shear[p, 2] = 0.0
+                        set3(pair_shear, p, 0, 0.0, 0.0, 0.0)  # contact gone: history forgotten
                         pair_fn[p] = 0.0
                         gbuf[np.uint64(s0 + ngone)] = p
                         ngone += 1
@@ -515,12 +448,8 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                         alist[np.uint64(s0 + nsurv)] = p
                         nsurv += 1
                         ai = xbuf[xp, 6]
-                        acc[i, 0] -= xbuf[xp, 0]
-                        acc[i, 1] -= xbuf[xp, 1]
-                        acc[i, 2] -= xbuf[xp, 2]
-                        acc[i, 3] -= ai * xbuf[xp, 3]
-                        acc[i, 4] -= ai * xbuf[xp, 4]
-                        acc[i, 5] -= ai * xbuf[xp, 5]
+                        sub3(acc, i, 0, xbuf[xp, 0], xbuf[xp, 1], xbuf[xp, 2])
+                        sub3(acc, i, 3, ai * xbuf[xp, 3], ai * xbuf[xp, 4], ai * xbuf[xp, 5])
                         acc[i, 6] += xbuf[xp, 8]
                         ld += xbuf[xp, 9]
                         ls += xbuf[xp, 10]
@@ -534,26 +463,14 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                     pair_shear[p, 2] = buf[O_SZ * KS + k]
                     if final:
                         pair_fn[p] = buf[O_FN * KS + k]
-                    fx = buf[O_FX * KS + k]
-                    fy = buf[O_FY * KS + k]
-                    fz = buf[O_FZ * KS + k]
-                    cx = buf[O_CX * KS + k]
-                    cy = buf[O_CY * KS + k]
-                    cz = buf[O_CZ * KS + k]
+                    fx, fy, fz = get3(buf, O_FX, k)
+                    cx, cy, cz = get3(buf, O_CX, k)
                     ai = buf[F_AI * KS + k]
                     aj = buf[F_AJ * KS + k]
-                    acc[j, 0] += fx
-                    acc[j, 1] += fy
-                    acc[j, 2] += fz
-                    acc[i, 0] -= fx
-                    acc[i, 1] -= fy
-                    acc[i, 2] -= fz
-                    acc[i, 3] -= ai * cx
-                    acc[i, 4] -= ai * cy
-                    acc[i, 5] -= ai * cz
-                    acc[j, 3] -= aj * cx
-                    acc[j, 4] -= aj * cy
-                    acc[j, 5] -= aj * cz
+                    add3(acc, j, 0, fx, fy, fz)
+                    sub3(acc, i, 0, fx, fy, fz)
+                    sub3(acc, i, 3, ai * cx, ai * cy, ai * cz)
+                    sub3(acc, j, 3, aj * cx, aj * cy, aj * cz)
                     if final:
                         fm = math.sqrt(fx * fx + fy * fy + fz * fz)
                         acc[i, 6] += fm
@@ -595,19 +512,13 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                         buf[F_IM * KS + k] = bs[b, BS_MIM] + (1.0 / wmass[w] if wmass[w] > 0.0
                                                               else 0.0)
                         buf[F_IR * KS + k] = a * a * bs[b, BS_MII]
-                        buf[F_NX * KS + k] = nx
-                        buf[F_NY * KS + k] = ny
-                        buf[F_NZ * KS + k] = nz
+                        put3(buf, F_NX, k, nx, ny, nz)
                         buf[F_OV * KS + k] = overlap
                         vrx, vry, vrz = wall_relative_velocity(
                             (bs[b, 3], bs[b, 4], bs[b, 5]), (bs[b, 6], bs[b, 7], bs[b, 8]),
                             (wvel[w, 0], wvel[w, 1], wvel[w, 2]), nx, ny, nz, a)
-                        buf[F_VX * KS + k] = vrx
-                        buf[F_VY * KS + k] = vry
-                        buf[F_VZ * KS + k] = vrz
-                        buf[F_SX * KS + k] = wshear[b, w, 0]
-                        buf[F_SY * KS + k] = wshear[b, w, 1]
-                        buf[F_SZ * KS + k] = wshear[b, w, 2]
+                        put3(buf, F_VX, k, vrx, vry, vrz)
+                        put3(buf, F_SX, k, wshear[b, w, 0], wshear[b, w, 1], wshear[b, w, 2])
                         buf[F_KN * KS + k] = wk[c, 0]
                         buf[F_KS * KS + k] = wk[c, 1]
                         buf[F_CN * KS + k] = wk[c, 2]
@@ -626,9 +537,7 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                         blk = b // BALL_BLOCK
                         if blk != cwb:
                             if cwb >= 0:
-                                be[cwb, 0] = wd
-                                be[cwb, 1] = wsl
-                                be[cwb, 2] = wb
+                                set3(be, cwb, 0, wd, wsl, wb)
                                 be[cwb, 3] = ww
                             cwb = blk
                             wd = 0.0
@@ -640,25 +549,17 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                             wshear[b, w, 0] = 0.0
                             wshear[b, w, 1] = 0.0
                             wshear[b, w, 2] = 0.0
-                            wout[c, 0] = 0.0
-                            wout[c, 1] = 0.0
-                            wout[c, 2] = 0.0
+                            set3(wout, c, 0, 0.0, 0.0, 0.0)
                             wout[c, 3] = 0.0
                             continue
                         wshear[b, w, 0] = buf[O_SX * KS + k]
                         wshear[b, w, 1] = buf[O_SY * KS + k]
                         wshear[b, w, 2] = buf[O_SZ * KS + k]
                         was = wout[c, 3]               # 0: its first step (forces.py)
-                        gx = buf[O_FX * KS + k]
-                        gy = buf[O_FY * KS + k]
-                        gz = buf[O_FZ * KS + k]
+                        gx, gy, gz = get3(buf, O_FX, k)
                         a = buf[F_AI * KS + k]
-                        acc[b, 0] += gx
-                        acc[b, 1] += gy
-                        acc[b, 2] += gz
-                        wout[c, 0] = gx
-                        wout[c, 1] = gy
-                        wout[c, 2] = gz
+                        add3(acc, b, 0, gx, gy, gz)
+                        set3(wout, c, 0, gx, gy, gz)
                         wout[c, 3] = buf[O_FN * KS + k]
                         acc[b, 3] -= a * buf[O_CX * KS + k]
                         acc[b, 4] -= a * buf[O_CY * KS + k]
@@ -684,9 +585,7 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                     prefetch(acc, lead, 0)
                     if blk != cmb:
                         if cmb >= 0:
-                            be[cmb, 4] = e_local
-                            be[cmb, 5] = e_grav
-                            be[cmb, 6] = e_fixed
+                            set3(be, cmb, 4, e_local, e_grav, e_fixed)
                             bdisp[cmb] = math.sqrt(bd2)
                         cmb = blk
                         e_local = 0.0
@@ -701,12 +600,8 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
                     tz = acc[b, 5]
                     mode = bs[b, BS_MODE]
                     if final or mode == 2.0:
-                        force[b, 0] = fx
-                        force[b, 1] = fy
-                        force[b, 2] = fz
-                        torque[b, 0] = tx
-                        torque[b, 1] = ty
-                        torque[b, 2] = tz
+                        set3(force, b, 0, fx, fy, fz)
+                        set3(torque, b, 0, tx, ty, tz)
                         fmag[b] = acc[b, 6]
                     for c in range(7):
                         acc[b, c] = 0.0
@@ -757,17 +652,11 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
         nseg[blk, 0] = nsurv
         nseg[blk, 1] = nrem + ngone
     if cur >= 0:
-        pe[cur, 0] = ld
-        pe[cur, 1] = ls
-        pe[cur, 2] = lb
+        set3(pe, cur, 0, ld, ls, lb)
     if cwb >= 0:
-        be[cwb, 0] = wd
-        be[cwb, 1] = wsl
-        be[cwb, 2] = wb
+        set3(be, cwb, 0, wd, wsl, wb)
         be[cwb, 3] = ww
     if cmb >= 0:
-        be[cmb, 4] = e_local
-        be[cmb, 5] = e_grav
-        be[cmb, 6] = e_fixed
+        set3(be, cmb, 4, e_local, e_grav, e_fixed)
         bdisp[cmb] = math.sqrt(bd2)
     return changes, d2max, ecode, eball, eball
