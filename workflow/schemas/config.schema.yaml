@@ -170,6 +170,10 @@ properties:
       bond_gap_mm:
         description: Bonds are installed at contacts whose gap is at most this, in mm (PFC default 0); >= 0.
         $ref: "#/$defs/nonnegative_number"
+      rr_fric:
+        description: Rolling resistance coefficient of PFC's rrlinear model, dimensionless >= 0 (rolling moment |M_r| <= rr_fric Rbar Fn, rolling stiffness ks Rbar^2, at every contact; soil DEM's stand-in for grain shape). 0 = off, the paper's Table 3 has none.
+        $ref: "#/$defs/nonnegative_number"
+        default: 0.0
 
   dem:
     description: Numerical controls of the DEM engine (not in the paper).

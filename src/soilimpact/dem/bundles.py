@@ -18,13 +18,15 @@ SI units throughout (the model's fields, ``state.Model``, without the unit suffi
   binertia (kg m^2, principal);
 - ``Walls``: per wall: kind, point (m), dir, radius (m), extent (m), vel (m/s), mass (kg,
   0: driven), active, fric, force (N: of the balls on it), shear (N: ball x wall shear
-  history);
+  history), rmom (N m: ball x wall rolling moment history, rolling.py);
 - ``Pairs``: the Verlet pair list and its contact history: i, j (i < j; uint32 in the fast
-  kernels), shear (N), fn (N: the linear normal force), bonded (flag);
+  kernels), shear (N), fn (N: the linear normal force), bonded (flag), rmom (N m: the
+  rolling moment on j, rolling.py);
 - ``LawParams``: the contact law's parameters (contact.py; engine.ContactParams): emod
   (Pa), ks_over_kn, kn_const and ks_const (N/m, 0: from emod), beta_n and beta_s (critical
   damping ratios), gamma_n (1/s), fric, dp_mode, tenf and shearf (N: bond strengths),
-  shear_limited;
+  shear_limited, rr_fric (rolling resistance coefficient) and rolling (rr_fric > 0: the
+  rolling pass of rolling.py runs);
 - ``Control``: the run's controls: gravity (m/s^2, vector), local_damping, dt (s),
   max_overlap_fraction (the blow-up guard), half_skin2 (m^2: (skin / 2)^2, a ball's
   displacement that triggers a rebuild);
@@ -43,11 +45,11 @@ Balls = namedtuple("Balls", ["pos", "vel", "angvel", "force", "torque", "fmag", 
                              "mass", "inertia", "fixed", "body", "offset", "pos_ref"])
 Clumps = namedtuple("Clumps", ["bpos", "bvel", "bquat", "bangmom", "bmass", "binertia"])
 Walls = namedtuple("Walls", ["kind", "point", "dir", "radius", "extent", "vel", "mass",
-                             "active", "fric", "force", "shear"])
-Pairs = namedtuple("Pairs", ["i", "j", "shear", "fn", "bonded"])
+                             "active", "fric", "force", "shear", "rmom"])
+Pairs = namedtuple("Pairs", ["i", "j", "shear", "fn", "bonded", "rmom"])
 LawParams = namedtuple("LawParams", ["emod", "ks_over_kn", "kn_const", "ks_const", "beta_n",
                                      "beta_s", "gamma_n", "fric", "dp_mode", "tenf", "shearf",
-                                     "shear_limited"])
+                                     "shear_limited", "rr_fric", "rolling"])
 Control = namedtuple("Control", ["gravity", "local_damping", "dt", "max_overlap_fraction",
                                  "half_skin2"])
 Scratch = namedtuple("Scratch", ["wpoint_ref", "iptr", "inv", "nseg", "alist", "ilist",
@@ -64,4 +66,5 @@ def law_params(p):
     return LawParams(float(p.emod_Pa), float(p.ks_over_kn), float(p.kn_const_N_m),
                      float(p.ks_const_N_m), float(p.dp_nratio), float(p.dp_sratio),
                      float(p.gamma_n_per_s), float(p.fric), int(p.dp_mode),
-                     float(p.cb_tenf_N), float(p.cb_shearf_N), bool(p.shear_limited))
+                     float(p.cb_tenf_N), float(p.cb_shearf_N), bool(p.shear_limited),
+                     float(p.rr_fric), bool(p.rr_fric > 0.0))

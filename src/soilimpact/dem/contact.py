@@ -28,6 +28,17 @@ PFC definitions followed (Itasca PFC 6/7 manual, ``linear`` and ``linearcbond``)
   Strict inequalities: with cb_shearf = 0 any non-zero shear force breaks the bond, and a
   bond under pure normal load survives (PFC's "zero strength" reading). ``shear_limited``
   False reads cb_shearf = 0 as "no shear limit" instead (a sensitivity option).
+
+Rolling resistance, PFC's ``rrlinear`` (``rolling_resistance``; off unless rr_fric > 0, and
+then applied by ``rolling.py`` to every ball-ball, ball-pebble and ball-wall contact):
+- effective radius Rbar = 1 / (1/R1 + 1/R2) (ball-wall: the ball's R); rolling stiffness
+  k_r = ks Rbar^2, ks the contact's shear stiffness;
+- relative bending rotation increment dtheta_b = (w2 - w1) dt less its twist part along n;
+- incremental rolling moment M_r <- M_r - k_r dtheta_b, the stored M_r first turned into the
+  current contact plane (as the shear force); |M_r| <= rr_fric Rbar Fn, Fn = kn overlap the
+  linear normal force; M_r acts on piece 2, -M_r on piece 1;
+- only a contact in compression (Fn > 0) carries it; elsewhere M_r = 0, its stored energy
+  |M_r|^2 / 2 k_r released (as the unbonded shear force's).
 """
 import math
 
@@ -282,3 +293,36 @@ def dashpot_power(nx, ny, nz, vrx, vry, vrz, fdn, fdx, fdy, fdz):
 def spring_energy(fn, fsx, fsy, fsz, kn, ks):
     """Energy stored in a contact's linear normal and shear springs."""
     return 0.5 * fn * fn / kn + 0.5 * (fsx * fsx + fsy * fsy + fsz * fsz) / ks
+
+
+@njit(cache=True, inline="always")
+def rolling_resistance(nx, ny, nz, wrx, wry, wrz, mx, my, mz, fn, kr, rr_fric, rbar, dt_s):
+    """One step of PFC's rolling resistance linear model (``rrlinear``, module docstring) at
+    one contact: normal n (1 -> 2), spin of piece 2 relative to piece 1 wr (rad/s), the
+    stored rolling moment M (N m, on piece 2), the linear normal force fn (N), the rolling
+    stiffness kr = ks rbar^2 (N m/rad), rr_fric and rbar (m).
+
+    Returns (mx, my, mz, d_slip_J, d_release_J): the new moment on piece 2, the energy
+    dissipated at the moment limit rr_fric rbar fn (as the Coulomb slip's, limit times the
+    excess over kr) and that released by a contact not in compression (fn <= 0: M = 0).
+    """
+    mx, my, mz = rotate_shear(mx, my, mz, nx, ny, nz)
+    if fn <= 0.0 or kr <= 0.0:
+        d_release = 0.5 * (mx * mx + my * my + mz * mz) / kr if kr > 0.0 else 0.0
+        return 0.0, 0.0, 0.0, 0.0, d_release
+    wn = wrx * nx + wry * ny + wrz * nz            # twist: not resisted
+    tx = mx - kr * (wrx - wn * nx) * dt_s          # trial moment
+    ty = my - kr * (wry - wn * ny) * dt_s
+    tz = mz - kr * (wrz - wn * nz) * dt_s
+    t_abs = math.sqrt(tx * tx + ty * ty + tz * tz)
+    limit = rr_fric * rbar * fn
+    if t_abs > limit:
+        s = limit / t_abs
+        return tx * s, ty * s, tz * s, limit * (t_abs - limit) / kr, 0.0
+    return tx, ty, tz, 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
+def rolling_energy(mx, my, mz, kr):
+    """Energy stored in a contact's rolling spring, |M|^2 / 2 k_r."""
+    return 0.5 * (mx * mx + my * my + mz * mz) / kr if kr > 0.0 else 0.0

@@ -41,6 +41,7 @@ from .integrate import (
 from .neighbours import build_pairs, carry_history, max_displacement2
 from .ordering import spatial_order
 from .parallel import SCHED_PAR, SCHED_SER, SCHED_SIZE
+from .rolling import carry_moments, reference_rolling
 from .serial import NEED_NONE, NEED_REBUILD, NEED_WALLS
 
 log = logging.getLogger("soilimpact.dem")
@@ -66,6 +67,8 @@ class ContactParams:
     kn_const_N_m: float = 0.0
     ks_const_N_m: float = 0.0
     gamma_n_per_s: float = 0.0
+    # PFC's rolling resistance (rrlinear, contact.py): |M_r| <= rr_fric Rbar Fn; 0: off
+    rr_fric: float = 0.0
 
     @classmethod
     def from_config(cls, material):
@@ -81,7 +84,8 @@ class ContactParams:
                    fric=float(material["fric"]), dp_nratio=float(material["dp_nratio"]),
                    dp_sratio=float(material["dp_sratio"]), dp_mode=int(material["dp_mode"]),
                    cb_tenf_N=float(material["cb_tenf_N"]),
-                   cb_shearf_N=float(material["cb_shearf_N"]), shear_limited=shear_limited)
+                   cb_shearf_N=float(material["cb_shearf_N"]), shear_limited=shear_limited,
+                   rr_fric=float(material.get("rr_fric", 0.0)))
 
 
 @njit(cache=True)
@@ -118,6 +122,8 @@ def advance(n, balls, clumps, walls, pairs, law, control, energy, err):
         fmag[:] = 0.0
         wforce[:] = 0.0
         energy[en.E_STRAIN] = 0.0
+        if law.rolling:                            # its moments lead the torque sums
+            reference_rolling(pairs, balls, walls, law, dt, energy)
         pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err)
         if err[0] != 0:
             return s, False
@@ -233,6 +239,7 @@ class Simulation:
         if self.fmag.shape[0] != m.n_balls:
             self.fmag = np.zeros(m.n_balls)
         new_i, new_j = build_pairs(m.pos_m, m.radius_m, m.body, m.fixed, self.skin_m)
+        old_i, old_j = m.pair_i, m.pair_j
         shear, fn, bonded, lost = carry_history(m.pair_i, m.pair_j, m.pair_shear_N,
                                                 m.pair_fn_N, m.pair_bonded, new_i, new_j,
                                                 m.n_balls)
@@ -241,6 +248,12 @@ class Simulation:
             self.lost_bonds += lost
         m.pair_i, m.pair_j = new_i, new_j
         m.pair_shear_N, m.pair_fn_N, m.pair_bonded = shear, fn, bonded
+        old_rmom = m.pair_rmom_N_m
+        if old_rmom.shape[0] == old_i.shape[0] and (self.params.rr_fric > 0.0
+                                                    or old_rmom.any()):
+            m.pair_rmom_N_m = carry_moments(old_i, old_j, old_rmom, new_i, new_j, m.n_balls)
+        else:
+            m.pair_rmom_N_m = np.zeros((new_i.shape[0], 3))
         m.pos_ref_m = m.pos_m.copy()
         self.n_rebuilds += 1
         self.update_timestep()
@@ -317,6 +330,11 @@ class Simulation:
         k.update(bw_ptr=bw_ptr, bw_w=bw_w, wk=wk, wc_ptr=wc_ptr, wc_idx=wc_idx, wc_ball=wc_ball,
                  wall_key=tuple(a.copy() for a in self._wall_key()),
                  wpoint_ref=m.wpoint_m.copy(), wshear=m.wshear_N)
+        if p.rr_fric > 0.0 and m.wrmom_N_m.shape == m.wshear_N.shape:
+            # the rolling moments of the balls out of reach (rolling.fast_rolling)
+            far = np.ones(m.wshear_N.shape[:2], bool)
+            far[wc_ball, bw_w] = False
+            m.wrmom_N_m[far] = 0.0
         # the kernels' bundle of these arrays (bundles.Scratch), filled in place by them
         k["scratch"] = Scratch(**{f: k[f] for f in Scratch._fields})
         self.n_wall_rebuilds += 1
@@ -365,14 +383,22 @@ class Simulation:
         the pair list's indices as given): built at every call, so that arrays the model
         was given since, and parameters changed since, are the ones the kernels see."""
         m, p = self.model, self.params
+        if p.rr_fric > 0.0:
+            # the rolling moments' histories fit the pair list and the walls (a model
+            # from an older state file, a pair list set by hand): zero where they do not
+            if m.pair_rmom_N_m.shape != m.pair_shear_N.shape:
+                m.pair_rmom_N_m = np.zeros(m.pair_shear_N.shape)
+            if m.wrmom_N_m.shape != m.wshear_N.shape:
+                m.wrmom_N_m = np.zeros(m.wshear_N.shape)
         balls = Balls(m.pos_m, m.vel_m_s, m.angvel_rad_s, m.force_N, m.torque_N_m, self.fmag,
                       m.radius_m, m.mass_kg, m.inertia_kg_m2, m.fixed, m.body, m.offset_body_m,
                       m.pos_ref_m)
         clumps = Clumps(m.bpos_m, m.bvel_m_s, m.bquat, m.bangmom_kg_m2_s, m.bmass_kg,
                         m.binertia_kg_m2)
         walls = Walls(m.wkind, m.wpoint_m, m.wdir, m.wradius_m, m.wextent_m, m.wvel_m_s,
-                      m.wmass_kg, m.wactive, m.wfric, m.wforce_N, m.wshear_N)
-        pairs = Pairs(pair_i, pair_j, m.pair_shear_N, m.pair_fn_N, m.pair_bonded)
+                      m.wmass_kg, m.wactive, m.wfric, m.wforce_N, m.wshear_N, m.wrmom_N_m)
+        pairs = Pairs(pair_i, pair_j, m.pair_shear_N, m.pair_fn_N, m.pair_bonded,
+                      m.pair_rmom_N_m)
         control = Control(self.gravity, float(self.local_damping), float(self.dt_s),
                           float(self.max_overlap_fraction), float((0.5 * self.skin_m) ** 2))
         return balls, clumps, walls, pairs, law_params(p), control

@@ -103,6 +103,11 @@ def load_state(path):
         for name in g:
             if name in names:
                 kw[name] = g[name][()]
+        # (files written before rolling resistance: no rolling moments, zero histories)
+        if "pair_rmom_N_m" not in kw and "pair_i" in kw:
+            kw["pair_rmom_N_m"] = np.zeros((kw["pair_i"].shape[0], 3))
+        if "wrmom_N_m" not in kw and "wshear_N" in kw:
+            kw["wrmom_N_m"] = np.zeros(kw["wshear_N"].shape)
         missing = [n for n in Model().array_fields() if n not in kw]
         if missing:
             raise StateFileError(f"{path}: state lacks datasets {missing}")

@@ -25,6 +25,7 @@ from .bundles import Window
 from .contact_lists import BALL_BLOCK, block_displacements, classify, pack_balls, unpack_balls
 from .forces import ERR_OVERLAP
 from .intrinsics import atomic_add, atomic_cas, atomic_load, atomic_store, cpu_relax, cycle_counter
+from .rolling import fast_rolling, stored_rolling_energy
 from .serial import NEED_NONE, contacts_dashpot_power, finish_step, serial_cycle, strain_energy
 from .sweep import NX, cross_group, range_step
 
@@ -292,10 +293,10 @@ def run_range(t, stamp, slot, final, win, balls, walls, pairs, sc, law, control)
 
 
 @njit(cache=True)
-def finish_cycle(s, stamp, slot, final, win, err, energy, balls, clumps, walls, pairs, sc,
+def finish_cycle(s, stamp, slot, final, win, err, energy, balls, clumps, walls, pairs, sc, law,
                  control):
     """The serial end of cycle s (as the serial loop: errors, finish_step), then the next
-    cycle opened or the window stopped."""
+    cycle opened (its rolling pass first, rolling.py) or the window stopped."""
     nt = win.nt
     ctl = win.ctl
     xerr = win.xerr
@@ -359,6 +360,8 @@ def finish_cycle(s, stamp, slot, final, win, err, energy, balls, clumps, walls, 
         atomic_store(ctl, C_STOP, 1)
     else:
         ctl[C_TSTART] = cycle_counter()
+        if law.rolling:
+            fast_rolling(pairs, balls, walls, sc, law, control.dt, energy)
         atomic_store(ctl, C_OPEN, stamp + 1)
 
 
@@ -388,7 +391,7 @@ def window_worker(me, win, err, energy, balls, clumps, walls, pairs, sc, law, co
             run_range(t, stamp, slot, final, win, balls, walls, pairs, sc, law, control)
             if atomic_add(ctl, C_NDONE, 1) == stamp * nt - 1:
                 finish_cycle(s, stamp, slot, final, win, err, energy, balls, clumps, walls,
-                             pairs, sc, control)
+                             pairs, sc, law, control)
 
 
 @njit(cache=True, parallel=True)
@@ -479,6 +482,8 @@ def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, 
             ctl[C_TSTART] = cycle_counter()
             win = Window(nt, s0, s1, n, every, wstart, med_ser, ctl, bounds, xg, xgptr, xerr,
                          tres, td2, tcyc, tstep, dnow, xlist, xbuf, pe, be, wout)
+            if law.rolling:                        # the window's first cycle (rolling.py)
+                fast_rolling(pairs, balls, walls, sc, law, dt, energy)
             window_parallel(win, err, energy, balls, clumps, walls, pairs, sc, law, control)
             nslow = ctl[C_NSLOW]
             st = ctl_stats(nt)
@@ -563,5 +568,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, 
         energy[2] += 0.25 * dt * contacts_dashpot_power(pairs, sc, law, wout, walls, True, dt)
         energy[1] = strain_energy(pairs, balls.radius, law, wout, sc.wc_ball, sc.bw_w, sc.wk,
                                   walls.shear)
+        if law.rolling:
+            energy[1] += stored_rolling_energy(pairs, balls.radius, law, walls.rmom, sc)
     unpack_balls(bs, pos, vel, angvel)
     return done, need

@@ -53,6 +53,7 @@ from .contact_lists import (
 from .forces import ERR_OVERLAP, pair_dashpot_power, wall_dashpot_power
 from .integrate import integrate_walls
 from .neighbours import displacement2
+from .rolling import fast_rolling, stored_rolling_energy
 from .sweep import NX, range_step
 from .walls import wall_contact
 
@@ -250,6 +251,8 @@ def serial_cycle(final, d2now, xlist, xbuf, pe, be, wout, balls, clumps, walls, 
     False where an error stopped the cycle, err set; NEED_*, the largest squared
     displacement since the last rebuild)."""
     nb = balls.pos.shape[0]
+    if law.rolling:                            # its moments lead the torque sums (rolling.py)
+        fast_rolling(pairs, balls, walls, sc, law, control.dt, energy)
     _, d2max, ecode, e1, e2 = range_step(0, nb, nb, final, d2now, xlist, xbuf, pe, be, wout,
                                          balls, walls, pairs, sc, law, control)
     if ecode != 0:
@@ -309,5 +312,7 @@ def advance_serial(n, balls, clumps, walls, pairs, sc, law, control, energy, err
             pairs, sc, law, wout, walls, True, dt)
         energy[1] = strain_energy(pairs, balls.radius, law, wout, sc.wc_ball, sc.bw_w, sc.wk,
                                   walls.shear)
+        if law.rolling:
+            energy[1] += stored_rolling_energy(pairs, balls.radius, law, walls.rmom, sc)
     unpack_balls(bs, pos, vel, angvel)
     return done, need

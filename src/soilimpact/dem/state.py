@@ -24,7 +24,7 @@ WALL_DISC = 2
 # removed or reordered; pos_ref_m is per ball only while the contact list is valid
 BALL_ARRAYS = ("pos_m", "vel_m_s", "angvel_rad_s", "radius_m", "mass_kg", "inertia_kg_m2",
                "fixed", "body", "offset_body_m", "ball_id", "force_N", "torque_N_m",
-               "wshear_N")
+               "wshear_N", "wrmom_N_m")
 
 
 def _f(*shape):
@@ -68,12 +68,14 @@ class Model:
     wfric: np.ndarray = _zeros(0)
     wforce_N: np.ndarray = _zeros(0, 3)              # force of balls on wall
     wshear_N: np.ndarray = _zeros(0, 0, 3)           # (N, W, 3) history
+    wrmom_N_m: np.ndarray = _zeros(0, 0, 3)          # (N, W, 3) rolling moment history
     # ball-ball contacts (P), sorted by (i, j), i < j; rebuilt by neighbours.py
     pair_i: np.ndarray = _zeros(0, dtype=np.int64)
     pair_j: np.ndarray = _zeros(0, dtype=np.int64)
     pair_shear_N: np.ndarray = _zeros(0, 3)
     pair_fn_N: np.ndarray = _zeros(0)                # linear normal force
     pair_bonded: np.ndarray = _zeros(0, dtype=np.uint8)
+    pair_rmom_N_m: np.ndarray = _zeros(0, 3)         # rolling moment on j (rolling.py)
     pos_ref_m: np.ndarray = _zeros(0, 3)             # positions at last build
     # scratch, recomputed each step
     force_N: np.ndarray = _zeros(0, 3)
@@ -133,6 +135,7 @@ class Model:
         self.force_N = cat([self.force_N, _f(n, 3)])
         self.torque_N_m = cat([self.torque_N_m, _f(n, 3)])
         self.wshear_N = cat([self.wshear_N, _f(n, self.n_walls, 3)])
+        self.wrmom_N_m = cat([self.wrmom_N_m, _f(n, self.n_walls, 3)])
         # existing contacts (and bonds) keep their indices; the new balls' infinite
         # reference position forces a neighbour rebuild, which finds their contacts
         if self.pos_ref_m.shape[0] == start and start > 0:
@@ -183,6 +186,7 @@ class Model:
         self.wfric = cat([self.wfric, [float(fric)]])
         self.wforce_N = cat([self.wforce_N, _f(1, 3)])
         self.wshear_N = cat([self.wshear_N, _f(self.n_balls, 1, 3)], axis=1)
+        self.wrmom_N_m = cat([self.wrmom_N_m, _f(self.n_balls, 1, 3)], axis=1)
         return self.n_walls - 1
 
     def add_plane(self, point_m, normal, velocity_m_s=(0, 0, 0), fric=0.0, mass_kg=0.0):
@@ -205,6 +209,7 @@ class Model:
         """Deactivate wall ``w`` (its contacts and their history vanish)."""
         self.wactive[w] = 0
         self.wshear_N[:, w, :] = 0.0
+        self.wrmom_N_m[:, w, :] = 0.0
 
     def invalidate_contacts(self):
         """Drop the contact list (forces a rebuild); contact histories are lost."""
@@ -213,6 +218,7 @@ class Model:
         self.pair_shear_N = _f(0, 3)
         self.pair_fn_N = _f(0)
         self.pair_bonded = np.zeros(0, np.uint8)
+        self.pair_rmom_N_m = _f(0, 3)
         self.pos_ref_m = np.full((self.n_balls, 3), np.inf)
 
     def remove_balls(self, keep_mask):
@@ -230,9 +236,10 @@ class Model:
         Every per-ball array follows (``ball_id`` too, so outputs still name each ball);
         the contacts are renumbered with their shear and normal forces and bonds, and kept
         sorted by (i, j), i < j: a pair whose two balls swap order is stored the other way
-        round, with its shear force (the force on j) negated. The reference positions
-        follow their balls, so no neighbour rebuild is forced. Pebbles may move too (their
-        ``body`` follows), but the neighbour search expects each clump's pebbles last.
+        round, with its shear force (the force on j) and rolling moment (on j) negated. The
+        reference positions follow their balls, so no neighbour rebuild is forced. Pebbles
+        may move too (their ``body`` follows), but the neighbour search expects each clump's
+        pebbles last.
         """
         n = self.n_balls
         order = np.asarray(order)
@@ -249,12 +256,17 @@ class Model:
         swap = a > b
         ni, nj = np.where(swap, b, a), np.where(swap, a, b)
         shear = np.where(swap[:, None], -self.pair_shear_N, self.pair_shear_N)
+        rmom = self.pair_rmom_N_m
+        if rmom.shape != self.pair_shear_N.shape:      # (a pair list set by hand)
+            rmom = np.zeros_like(self.pair_shear_N)
+        rmom = np.where(swap[:, None], -rmom, rmom)
         by_pair = np.lexsort((nj, ni))
         self.pair_i = np.ascontiguousarray(ni[by_pair])
         self.pair_j = np.ascontiguousarray(nj[by_pair])
         self.pair_shear_N = np.ascontiguousarray(shear[by_pair])
         self.pair_fn_N = np.ascontiguousarray(self.pair_fn_N[by_pair])
         self.pair_bonded = np.ascontiguousarray(self.pair_bonded[by_pair])
+        self.pair_rmom_N_m = np.ascontiguousarray(rmom[by_pair])
 
     def copy(self):
         kw = {}
