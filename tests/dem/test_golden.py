@@ -32,8 +32,9 @@ STATE = ("pos_m", "vel_m_s", "angvel_rad_s", "force_N", "torque_N_m", "pair_i", 
          "bpos_m", "bvel_m_s", "bquat", "bangmom_kg_m2_s")
 
 
-def golden_simulation(threads):
-    """The packing, its contact parameters and run controls (see the module docstring)."""
+def golden_simulation(threads, rr_fric=0.0):
+    """The packing, its contact parameters and run controls (see the module docstring);
+    rr_fric > 0: with rolling resistance (rolling.py)."""
     rng = np.random.default_rng(28)
     m = Model()
     nx, ny, nz = 6, 6, 8
@@ -56,7 +57,8 @@ def golden_simulation(threads):
     m.add_disc((0.0, 0.0, top + 0.99e-3), (0.0, 0.0, -1.0), 4e-3,
                velocity_m_s=(0.0, 0.0, -1.0), fric=0.2)
     p = ContactParams(emod_Pa=1e8, ks_over_kn=0.7, fric=0.35, dp_nratio=0.3, dp_sratio=0.2,
-                      dp_mode=1, cb_tenf_N=0.5, cb_shearf_N=0.4, shear_limited=True)
+                      dp_mode=1, cb_tenf_N=0.5, cb_shearf_N=0.4, shear_limited=True,
+                      rr_fric=rr_fric)
     sim = Simulation(m, p, gravity_m_s2=(0.0, 0.0, -9.81), local_damping=0.05, dt_s=2e-7,
                      skin_m=1e-4, threads=threads)
     sim.rebalance_every = 4             # threaded: re-cuts and serial windows as well
@@ -64,14 +66,17 @@ def golden_simulation(threads):
     return sim
 
 
-def golden_run(threads, reference):
+def golden_run(threads, reference, rr_fric=0.0):
     """The packing after the cycles of CALLS: (state arrays by name, energies)."""
-    sim = golden_simulation(threads)
+    sim = golden_simulation(threads, rr_fric)
     for n in CALLS:
         sim.cycle(n, reference=reference)
     m = sim.model
     out = {name: getattr(m, name).copy() for name in STATE}
     out["fmag_N"] = sim.fmag.copy()
+    if rr_fric > 0.0:
+        out["pair_rmom_N_m"] = m.pair_rmom_N_m.copy()
+        out["wrmom_N_m"] = m.wrmom_N_m.copy()
     return out, sim.energy.copy(), sim
 
 
@@ -107,6 +112,23 @@ def test_serial_fast_path_reproduces_the_golden_run():
 
 def test_threaded_fast_path_reproduces_the_golden_run():
     _check(2, False)
+
+
+def test_rolling_resistance_keeps_the_bits_on_every_path():
+    """The packing with rolling resistance (ball-ball, ball-pebble and ball-wall moments,
+    bonded contacts among them): the reference loop, the serial and the threaded fast paths
+    give the same bits (compared with each other: no golden file of its own)."""
+    ref, _, sim = golden_run(1, True, rr_fric=0.2)
+    m = sim.model
+    peb = (m.body[m.pair_i] >= 0) | (m.body[m.pair_j] >= 0)
+    assert np.count_nonzero(ref["pair_rmom_N_m"].any(axis=1) & peb) > 0
+    assert np.count_nonzero(ref["pair_rmom_N_m"].any(axis=1) & (m.pair_bonded > 0)) > 0
+    for w in range(m.n_walls):                         # floor, cylinder and disc
+        assert ref["wrmom_N_m"][:, w].any(), w
+    for threads in (1, 2):
+        got, _, _ = golden_run(threads, False, rr_fric=0.2)
+        for name, want in ref.items():
+            assert np.array_equal(got[name], want), f"{name} differs ({threads} threads)"
 
 
 if __name__ == "__main__":

@@ -2,12 +2,13 @@
 
 Layout (one idea per module): state (arrays), ordering (the balls' order in memory),
 neighbours (cell + Verlet lists), contact (the law at one contact, its one definition),
-walls (wall geometry), forces (the reference contact loops), clump (rigid bodies),
-integrate (law of motion, time step, density scaling), energy (bookkeeping); the fast
-kernels: contact_lists (per-rebuild data), batches (the law over batches), sweep (one
-cycle over a range of balls), serial and parallel (the cycles on one or more threads),
-intrinsics (LLVM), bundles (the typed bundles the kernels take); engine (the cycle and its
-orchestration), io (HDF5 state and checkpoints).
+rolling (rolling resistance over all contacts), walls (wall geometry), forces (the
+reference contact loops), clump (rigid bodies), integrate (law of motion, time step,
+density scaling), energy (bookkeeping); the fast kernels: contact_lists (per-rebuild
+data), batches (the law over batches), sweep (one cycle over a range of balls), serial and
+parallel (the cycles on one or more threads), intrinsics (LLVM), bundles (the typed
+bundles the kernels take); engine (the cycle and its orchestration), io (HDF5 state and
+checkpoints).
 """
 from ._numba_cache import key_numba_cache
 

@@ -20,9 +20,10 @@ halving with dt (the slip's booking).
 import numpy as np
 
 E_KINETIC = 0      # translational + rotational, balls and clumps (J)
-E_STRAIN = 1       # linear springs of all active contacts: Fn^2/2kn + |Fs|^2/2ks (J)
+E_STRAIN = 1       # linear springs of all active contacts: Fn^2/2kn + |Fs|^2/2ks (J), and
+                   # the rolling springs' |M_r|^2/2k_r (rolling.py; 0 with rr_fric = 0)
 E_DASHPOT = 2      # dissipated by dashpots (J)
-E_SLIP = 3         # dissipated by Coulomb slip (J)
+E_SLIP = 3         # dissipated by Coulomb slip, and at the rolling moment's limit (J)
 E_BOND = 4         # released by bond breakage (and by zeroed unbonded shear) (J)
 E_LOCAL = 5        # dissipated by local damping (J)
 E_WALLS = 6        # work done on the balls by moving walls (J)

@@ -24,8 +24,9 @@ near zero by then).
 
 Time step: k_r = ks Rbar^2 adds at most the shear spring's ks a^2 to a ball's rotational
 stiffness (ball-wall: Rbar = a = R; ball-ball: Rbar ~ R / 2), so it lowers the rotational
-stability bound sqrt(I / k) by at most sqrt(2); the engine's step (safety 0.8 of that bound,
-leapfrog stable to 2) keeps it stable, so ``integrate.stiffness_timestep`` leaves it out.
+stability bound sqrt(I / k) by at most sqrt(2); the engine's step (at most that bound,
+``dem.timestep_safety`` <= 1, where leapfrog is stable to twice it) stays stable, so
+``integrate.stiffness_timestep`` leaves it out.
 """
 import math
 
