@@ -96,7 +96,7 @@ def wall_dashpot_power(overlap, nx, ny, nz, r, v, w, wv, kn, ks, cn, cs, fric, d
 def pairs_dashpot_power(pairs, sel, balls, law, dt):
     """The sum of pair_dashpot_power over the pairs p with sel[p] != 0, at their state
     (bundles.Pairs, bundles.Balls)."""
-    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pair_rmom = pairs
     (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
      pos_ref) = balls
     total = 0.0
@@ -118,7 +118,8 @@ def pairs_dashpot_power(pairs, sel, balls, law, dt):
 def walls_dashpot_power(wfn, walls, balls, law, dt):
     """The sum of wall_dashpot_power over the ball-wall contacts with wfn != 0
     (bundles.Walls, bundles.Balls)."""
-    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear = walls
+    (wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear,
+     wrmom) = walls
     (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
      pos_ref) = balls
     dp_mode = law.dp_mode
@@ -167,7 +168,7 @@ def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
     """Every pair of the Verlet list (bundles.Pairs) on the balls (bundles.Balls), with the
     law of ``law`` (bundles.LawParams). ran[p]: 1 where the law ran for pair p at the last
     step (the dashpot work's first and last steps of a contact, module docstring)."""
-    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pair_rmom = pairs
     (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
      pos_ref) = balls
     strain = 0.0
@@ -244,7 +245,8 @@ def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
     bundles.LawParams). wfn[i, w]: the linear normal force of ball i on wall w at the last
     step, 0 when apart (the dashpot work's first and last steps of a contact, module
     docstring)."""
-    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear = walls
+    (wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear,
+     wrmom) = walls
     (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
      pos_ref) = balls
     dp_mode = law.dp_mode

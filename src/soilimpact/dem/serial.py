@@ -53,6 +53,7 @@ from .contact_lists import (
 from .forces import ERR_OVERLAP, pair_dashpot_power, wall_dashpot_power
 from .integrate import integrate_walls
 from .neighbours import displacement2
+from .rolling import fast_rolling, stored_rolling_energy
 from .rows import set3
 from .sweep import NX, range_step
 from .walls import wall_contact
@@ -75,7 +76,8 @@ def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, co
     cycle."""
     (pos, vel, angvel, _force, _torque, fmag, radius, _mass, inertia, fixed, body, _offset,
      pos_ref) = balls
-    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear = walls
+    (wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear,
+     wrmom) = walls
     (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
      wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf) = sc
     gravity, _local_damping, dt, mof, half_skin2 = control
@@ -143,7 +145,7 @@ def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, co
 def strain_energy(pairs, radius, law, wout, wc_ball, bw_w, wk, wshear):
     """Energy stored in the linear springs of all contacts (pairs, then walls; bundles.Pairs,
     bundles.LawParams)."""
-    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pair_rmom = pairs
     total = 0.0
     npair = pair_fn.shape[0]
     for b0 in range(0, npair, 1024):
@@ -173,10 +175,11 @@ def contacts_dashpot_power(pairs, sc, law, wout, walls, with_walls, dt):
     contacts of the last step (wout[:, 3] != 0), at the packed state: a call's opening and
     closing quarters of the dashpot work (forces.py). The bundles of bundles.py: pairs, sc
     (Scratch), law, walls."""
-    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pair_rmom = pairs
     (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
      wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf) = sc
-    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear = walls
+    (wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear,
+     wrmom) = walls
     total = 0.0
     for blk in range(nseg.shape[0]):
         s0 = iptr[blk * BALL_BLOCK]
@@ -216,6 +219,8 @@ def serial_cycle(final, d2now, xlist, xbuf, pe, be, wout, balls, clumps, walls, 
     False where an error stopped the cycle, err set; NEED_*, the largest squared
     displacement since the last rebuild)."""
     nb = balls.pos.shape[0]
+    if law.rolling:                            # its moments lead the torque sums (rolling.py)
+        fast_rolling(pairs, balls, walls, sc, law, control.dt, energy)
     _, d2max, ecode, e1, e2 = range_step(0, nb, nb, final, d2now, xlist, xbuf, pe, be, wout,
                                          balls, walls, pairs, sc, law, control)
     if ecode != 0:
@@ -272,5 +277,7 @@ def advance_serial(n, balls, clumps, walls, pairs, sc, law, control, energy, err
             pairs, sc, law, wout, walls, True, dt)
         energy[1] = strain_energy(pairs, balls.radius, law, wout, sc.wc_ball, sc.bw_w, sc.wk,
                                   walls.shear)
+        if law.rolling:
+            energy[1] += stored_rolling_energy(pairs, balls.radius, law, walls.rmom, sc)
     unpack_balls(bs, pos, vel, angvel)
     return done, need

@@ -123,7 +123,7 @@ def cross_group(xlist, xg, g0, g1, xbuf, pairs, law, bs, dt, mof, acc, final):
     that range), in ascending index: the law (as forces.pair_forces), the contribution to j
     scattered into acc, the rest kept in xbuf for i's range. Returns the first pair with an
     overlap error, or -1. pairs, law: bundles.Pairs, bundles.LawParams."""
-    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pair_rmom = pairs
     for kk in range(g0, g1):
         k = xg[kk]
         if kk + PF_CROSS < g1:
@@ -218,8 +218,9 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
     """
     (pos, _vel, angvel, force, torque, fmag, radius, _mass, inertia, _fixed, body, offset,
      pos_ref) = balls
-    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear = walls
-    pair_i, pair_j, pair_shear, pair_fn, pair_bonded = pairs
+    (wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear,
+     wrmom) = walls
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pair_rmom = pairs
     (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
      wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf) = sc
     tenf = law.tenf
