@@ -61,7 +61,7 @@ material:                       # contact model, paper Table 3 in PFC3D semantic
   cb_shearf_N: 0.0              # Table 3 cbshearf, bond shear strength (force)
   cb_shearf_zero_means: no_strength # PFC: 0 = any shear breaks the bond; alternative no_limit
   bond_gap_mm: 0.0              # bonds installed at contacts with gap <= this (PFC default 0)
-  rr_fric: 0.0                  # rolling resistance (PFC rrlinear): |M_r| <= rr_fric Rbar Fn; 0 = off
+  # rr_fric: 0.0                # rolling resistance (PFC rrlinear): |M_r| <= rr_fric Rbar Fn; absent = 0 = off
 
 dem:                            # numerical controls (not in the paper)
   timestep_safety: 0.8          # dt = safety * min_i sqrt(m_i / k_i) (PFC-like automatic step)

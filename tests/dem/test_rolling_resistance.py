@@ -18,19 +18,23 @@ closed forms, and the engine's bits with it on and off.
   ball-wall moments, contacts opening and closing, rebuilds), and a checkpoint resumes
   bit-identically with the moments' histories.
 """
+import copy
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from numba import njit
 
-from soilimpact.dem import Model, Simulation
+from soilimpact.dem import ContactParams, Model, Simulation
 from soilimpact.dem.contact import rolling_resistance
 from soilimpact.dem.energy import balance_error
 from soilimpact.dem.io import load_state, save_state
+from soilimpact.stages.config import ConfigError, load_config
 
 G = 9.81
 R = 1e-3
+CONFIG = Path(__file__).resolve().parents[2] / "config" / "config.yaml"
 
 
 @njit
@@ -198,3 +202,15 @@ def test_a_checkpoint_with_rolling_moments_resumes_bit_identically(jostled_box, 
     for name in a:
         assert np.array_equal(a[name], b[name]), name
     assert np.array_equal(sim.energy, sim2.energy) and sim.dt_s == sim2.dt_s
+
+
+def test_material_rr_fric_is_off_unless_given_and_reaches_the_contact_parameters():
+    cfg = load_config(CONFIG)
+    assert "rr_fric" not in cfg["material"]               # the study's parameters unchanged
+    assert ContactParams.from_config(cfg["material"]).rr_fric == 0.0
+    on = copy.deepcopy(cfg)
+    on["material"]["rr_fric"] = 0.25
+    assert ContactParams.from_config(load_config(on)["material"]).rr_fric == 0.25
+    on["material"]["rr_fric"] = -0.1
+    with pytest.raises(ConfigError, match="material.rr_fric"):
+        load_config(on)

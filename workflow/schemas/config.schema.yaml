@@ -171,9 +171,8 @@ properties:
         description: Bonds are installed at contacts whose gap is at most this, in mm (PFC default 0); >= 0.
         $ref: "#/$defs/nonnegative_number"
       rr_fric:
-        description: Rolling resistance coefficient of PFC's rrlinear model, dimensionless >= 0 (rolling moment |M_r| <= rr_fric Rbar Fn, rolling stiffness ks Rbar^2, at every contact; soil DEM's stand-in for grain shape). 0 = off, the paper's Table 3 has none.
+        description: Rolling resistance coefficient of PFC's rrlinear model, dimensionless >= 0 (rolling moment |M_r| <= rr_fric Rbar Fn, rolling stiffness ks Rbar^2, at every contact; soil DEM's stand-in for grain shape). Optional, absent = 0 = off (the paper's Table 3 has none); no default is filled in, so that the impacts' parameters, their rerun triggers and checkpoint keys stay those of a configuration without it.
         $ref: "#/$defs/nonnegative_number"
-        default: 0.0
 
   dem:
     description: Numerical controls of the DEM engine (not in the paper).
