@@ -22,6 +22,7 @@ import copy
 import math
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 from numba import njit
@@ -214,3 +215,16 @@ def test_material_rr_fric_is_off_unless_given_and_reaches_the_contact_parameters
     on["material"]["rr_fric"] = -0.1
     with pytest.raises(ConfigError, match="material.rr_fric"):
         load_config(on)
+
+
+def test_a_state_file_without_rolling_moments_loads_with_zero_histories(jostled_box, params,
+                                                                        rho, tmp_path):
+    """Files written before rolling resistance lack the two datasets: zero histories."""
+    sim = _box(jostled_box, params, np.random.default_rng(7), rho, 0.0, 1)
+    path = tmp_path / "old.h5"
+    save_state(str(path), sim)
+    with h5py.File(path, "a") as f:
+        del f["model/pair_rmom_N_m"], f["model/wrmom_N_m"]
+    m = load_state(str(path))[0].model
+    assert m.pair_rmom_N_m.shape == m.pair_shear_N.shape and not m.pair_rmom_N_m.any()
+    assert m.wrmom_N_m.shape == m.wshear_N.shape and not m.wrmom_N_m.any()
