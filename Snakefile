@@ -55,6 +55,7 @@ include: "workflow/rules/packing.smk"
 include: "workflow/rules/impact.smk"
 include: "workflow/rules/variants.smk"
 include: "workflow/rules/calibration.smk"
+include: "workflow/rules/calibrate_material.smk"
 include: "workflow/rules/figures.smk"
 
 

@@ -105,3 +105,25 @@ inverse:                        # issue 8: `snakemake inverse`: which bond stren
   cb_tenf_N: [0.01, 0.1, 1.0, 10.0, 100.0] # bond tensile strengths of the sweep
   fric: [0.02, 0.3]             # ball-ball friction coefficients of the sweep
   cb_shearf_zero_means: no_limit # reading of cb_shearf_N = 0 in the sweep (no_strength breaks every bond at the first shear)
+
+calibrate_material:             # issue 30: `snakemake --cores all calibrate_material`: which micro-parameters make eps1(v0), d0/d(v0) follow Table 1 (docs/study.md §6)
+  base_configfile: config/ci.yaml # the evaluations vary this configuration (the reduced column, by default); "" = this one
+  budget_evaluations: 48        # evaluations in all, budget / batch_size rounds (~1 h on 2 cores on the reduced column)
+  batch_size: 4                 # proposals per round, run side by side (a packing and one job per velocity each)
+  seed: 1                       # the optimizer's seed (optuna TPE; round k uses seed * 1000 + k)
+  n_startup_trials: 8           # random proposals before TPE models the misfit
+  penalty_misfit: 1.0           # misfit told for an evaluation without the zero-velocity measures (the inverse sweep's defined misfits: <= 0.53)
+  landscape_axes: importance    # landscape axes: importance (optuna fANOVA on the history) | screening (Morris mu*: runs screen_material first)
+  box:                          # key, range (its unit), log scale; relative_to: the range is of key / that key ("" = of the value)
+    - {key: material.cb_tenf_N, low: 0.1, high: 100.0, log: true, relative_to: ""}
+    - {key: material.cb_shearf_N, low: 0.1, high: 10.0, log: true, relative_to: material.cb_tenf_N}
+    - {key: material.fric, low: 0.02, high: 0.6, log: false, relative_to: ""}
+    - {key: material.emod_Pa, low: 3.0e+7, high: 3.0e+8, log: true, relative_to: ""}
+    # rolling resistance (PFC rrlinear): uncomment once the engine has material.rr_fric
+    # - {key: material.rr_fric, low: 0.0, high: 0.3, log: false, relative_to: ""}
+  screening:                    # `snakemake --cores all screen_material`: Morris elementary effects (SALib) over the same box
+    trajectories: 4             # Morris trajectories r: r (k + 1) evaluations for k parameters
+    levels: 4                   # grid levels per parameter
+    velocities_m_s: [1, 5]      # eps1 and d0/d screened at these impact velocities
+    seed: 1                     # seed of the Morris design
+  confirm_replicates: 2         # `snakemake confirm_material`: the best point on this configuration, packing seeds seed, seed + 1, ...

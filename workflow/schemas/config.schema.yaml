@@ -14,7 +14,7 @@ title: soilimpact study configuration
 type: object
 additionalProperties: false
 required: [outdir, seed, replicates, velocities_m_s, theory, column, material, dem, settling, impact,
-           calibration, sensitivity, inverse]
+           calibration, sensitivity, inverse, calibrate_material]
 
 $defs:
   positive_number: {type: number, exclusiveMinimum: 0}
@@ -388,3 +388,88 @@ properties:
       cb_shearf_zero_means:
         description: Reading of cb_shearf_N = 0 in the sweep (see material.cb_shearf_zero_means).
         enum: [no_strength, no_limit]
+
+  calibrate_material:
+    description: Issue 30, which DEM material reproduces Table 1 - the optimizer over the micro-parameters (`snakemake calibrate_material`), the Morris screening of the same box (`snakemake screen_material`) and the confirmation of the best point (`snakemake confirm_material`); soilimpact.stages.material_calibration, docs/study.md §6.
+    type: object
+    additionalProperties: false
+    required: [base_configfile, budget_evaluations, batch_size, seed, n_startup_trials, penalty_misfit,
+               landscape_axes, box, screening, confirm_replicates]
+    properties:
+      base_configfile:
+        description: The configuration the evaluations vary (a path relative to the repository root, validated like the study's); "" = the configuration Snakemake runs with. Default the reduced column config/ci.yaml. Outputs go under the running configuration's outdir, calibrate_material/.
+        type: string
+      budget_evaluations:
+        description: Evaluations in all, a whole number of rounds of batch_size (budget / batch_size rounds); a larger budget later continues the same optimizer.
+        $ref: "#/$defs/positive_integer"
+      batch_size:
+        description: Proposals per round, asked of the optimizer at once and run side by side.
+        $ref: "#/$defs/positive_integer"
+      seed:
+        description: Seed of the optimizer's sampler (optuna TPE; round k uses seed * 1000 + k); integer >= 0.
+        type: integer
+        minimum: 0
+      n_startup_trials:
+        description: Random proposals (TPE's start-up) before the sampler models the misfit; integer >= 0.
+        type: integer
+        minimum: 0
+      penalty_misfit:
+        description: The misfit (dimensionless) told to the optimizer for an evaluation whose misfit is undefined (an impactor that did not stop within the run, a blow-up); history.csv marks it `penalty`. > 0.
+        $ref: "#/$defs/positive_number"
+      landscape_axes:
+        description: How the landscape figure picks its two parameters - importance (optuna's fANOVA importance over the history) or screening (Morris mu*, which makes calibrate_material run screen_material first).
+        enum: [importance, screening]
+      box:
+        description: The search box, at least two parameters (the landscape has two axes).
+        type: array
+        minItems: 2
+        items:
+          type: object
+          additionalProperties: false
+          required: [key, low, high, log, relative_to]
+          properties:
+            key:
+              description: Dotted configuration key searched (material.cb_tenf_N), a numeric key of the sections material, column, settling, impact or dem; in its own unit.
+              type: string
+              pattern: "^[a-z_]+\\.[A-Za-z0-9_]+$"
+            low:
+              description: Lower bound, in the key's unit (or of the ratio with relative_to).
+              type: number
+            high:
+              description: Upper bound, above low.
+              type: number
+            log:
+              description: Search (and screen) in log10 of the value; needs low > 0.
+              type: boolean
+            relative_to:
+              description: '"" = low, high bound the value itself; a key = they bound the ratio key / that key''s value (proposed, if in the box before this entry, else the base configuration''s).'
+              type: string
+              pattern: "^([a-z_]+\\.[A-Za-z0-9_]+)?$"
+      screening:
+        description: The Morris screening of the box (SALib), `snakemake screen_material`.
+        type: object
+        additionalProperties: false
+        required: [trajectories, levels, velocities_m_s, seed]
+        properties:
+          trajectories:
+            description: Morris trajectories r; the screening runs r (k + 1) evaluations for k parameters.
+            $ref: "#/$defs/positive_integer"
+          levels:
+            description: Grid levels per parameter (even, >= 2).
+            type: integer
+            minimum: 2
+            multipleOf: 2
+          velocities_m_s:
+            description: Impact velocities (m/s) at which eps1 and d0/d are screened, distinct.
+            type: array
+            minItems: 1
+            uniqueItems: true
+            items:
+              $ref: "#/$defs/positive_number"
+          seed:
+            description: Seed of the Morris design; integer >= 0.
+            type: integer
+            minimum: 0
+      confirm_replicates:
+        description: Packing seeds (seed, seed + 1, ...) on which `snakemake confirm_material` runs the best point on the running configuration (the study's scale); integer >= 1.
+        $ref: "#/$defs/positive_integer"

@@ -272,7 +272,8 @@ def check_consistency(cfg: Mapping) -> None:
     Raises ConfigError naming the key at fault (all problems at once).
     """
     problems = (_velocity_problems(cfg) + _column_problems(cfg["column"]) + _impact_problems(cfg)
-                + _calibration_problems(cfg["calibration"]))
+                + _calibration_problems(cfg["calibration"])
+                + box_problems(cfg["calibrate_material"]))
     if problems:
         raise ConfigError(problems[0] if len(problems) == 1
                           else "inconsistent configuration:\n  " + "\n  ".join(problems))
@@ -398,3 +399,67 @@ def _mm_to_m(key: str, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{key}: a length in mm must be a number, not {value!r}")
     return value / 1000.0
+
+
+# ---- the material calibration's search box (issue 30; stages.material_calibration)
+
+#: sections of the configuration a box may search (the material, the sample's making and
+#: the impact); the study's description (outdir, velocities, theory, ...) may not change
+BOX_SECTIONS = ("material", "column", "settling", "impact", "dem")
+
+def param_name(entry: Mapping) -> str:
+    """The optimizer's (and the history's) name of a box entry: its key, or key/relative_to."""
+    return entry["key"] + (f"/{entry['relative_to']}" if entry["relative_to"] else "")
+
+
+def _schema_leaf(schema: Mapping, dotted: str):
+    node = schema
+    for part in dotted.split("."):
+        props = node.get("properties") if isinstance(node, Mapping) else None
+        if not props or part not in props:
+            return None
+        node = props[part]
+        if "$ref" in node:
+            ref = node["$ref"].split("/")[-1]
+            node = {**schema["$defs"][ref], **{k: v for k, v in node.items() if k != "$ref"}}
+    return node
+
+
+def box_problems(section: Mapping, schema: Mapping | None = None) -> list[str]:
+    """What is wrong with ``calibrate_material``'s box, one line per problem naming the key
+    (an unknown or non-numeric configuration key, an empty or inverted range, a log range
+    through zero, a budget that is not whole rounds)."""
+    schema = load_schema() if schema is None else schema
+    problems, names = [], []
+    for i, e in enumerate(section["box"]):
+        where = f"calibrate_material.box[{i}]"
+        for k in ("key", "relative_to"):
+            key = e[k]
+            if k == "relative_to" and not key:
+                continue
+            leaf = _schema_leaf(schema, key)
+            if key.split(".")[0] not in BOX_SECTIONS:
+                problems.append(f"{where}.{k}: {key} is not in a section a box may search "
+                                f"({', '.join(BOX_SECTIONS)})")
+            elif leaf is None:
+                problems.append(f"{where}.{k}: {key} is not a configuration key (the schema "
+                                "workflow/schemas/config.schema.yaml does not know it)")
+            elif leaf.get("type") not in ("number", "integer"):
+                problems.append(f"{where}.{k}: {key} is not a numeric key")
+        if not e["low"] < e["high"]:
+            problems.append(f"{where}: low {e['low']:g} must be below high {e['high']:g}")
+        if e["log"] and e["low"] <= 0:
+            problems.append(f"{where}: a log range needs low > 0, got {e['low']:g}")
+        names.append(param_name(e))
+    if len(set(names)) != len(names):
+        problems.append(f"calibrate_material.box: a parameter appears twice ({names})")
+    keys = [e["key"] for e in section["box"]]
+    for i, e in enumerate(section["box"]):
+        if e["relative_to"] and e["relative_to"] in keys and keys.index(e["relative_to"]) > i:
+            problems.append(f"calibrate_material.box[{i}].relative_to: {e['relative_to']} "
+                            "must come before the entry that refers to it")
+    if section["budget_evaluations"] % section["batch_size"]:
+        problems.append(f"calibrate_material.budget_evaluations: "
+                        f"{section['budget_evaluations']} is not a whole number of rounds of "
+                        f"batch_size {section['batch_size']}")
+    return problems

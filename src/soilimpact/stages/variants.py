@@ -31,7 +31,7 @@ PACKING_KEYS = ("seed", "column", "material", "dem", "settling")
 IMPACT_KEYS = ("material", "impact", "dem")
 #: top-level keys an overlay may not change (they describe the study, not the material)
 FORBIDDEN_OVERLAY_KEYS = ("outdir", "replicates", "velocities_m_s", "sensitivity", "inverse",
-                          "calibration", "theory")
+                          "calibration", "theory", "calibrate_material")
 STUDY = ""   # the study itself, replicate 0
 
 
