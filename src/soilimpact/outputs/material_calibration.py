@@ -274,7 +274,8 @@ def confirm_markdown(frame: pd.DataFrame, best: Mapping, n_seeds: int, code_vers
     return "\n".join(
         [
             "# Confirmation of the calibrated material\n",
-            f"The calibration's best point ({point}; misfit {best['misfit']} on the calibration's "
+            f"The calibration's best point ({point}; misfit {best['objective']:.4f} on the "
+            "calibration's "
             f"configuration) on the study's configuration with {n_seeds} packing seeds. Misfit "
             f"of the seeds' mean against Table 1: {mis:.4f} (RMS eps1 {rms['eps1']:.4f}, d0/d "
             f"{rms['d0_over_d']:.4f}; nan where a seed has no zero-velocity measure).\n",

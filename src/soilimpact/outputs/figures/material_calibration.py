@@ -222,7 +222,9 @@ def plot_confirmation(
             label="calibrated DEM, mean (bars: range of the seeds)",
         )
         for i, ms in enumerate(per_seed):
-            xs = [m["v0_m_s"] for m in ms if m.get(key) is not None]
+            # side by side around v0 (a small offset), so that no seed hides another
+            dx = 0.03 * (i - (len(per_seed) - 1) / 2) * float(np.ptp(frame["v0_m_s"]) or 1.0)
+            xs = [m["v0_m_s"] + dx for m in ms if m.get(key) is not None]
             ys = [m[key] for m in ms if m.get(key) is not None]
             ax.plot(xs, ys, "s", ms=3, color=f"C{i + 1}", mfc="none", label=f"packing seed {i + 1}")
         ax.set_xlabel("impact velocity v₀ (m/s)")
