@@ -120,8 +120,7 @@ calibrate_material:             # issue 30: `snakemake --cores all calibrate_mat
     - {key: material.cb_shearf_N, low: 0.1, high: 10.0, log: true, relative_to: material.cb_tenf_N}
     - {key: material.fric, low: 0.02, high: 0.6, log: false, relative_to: ""}
     - {key: material.emod_Pa, low: 3.0e+7, high: 3.0e+8, log: true, relative_to: ""}
-    # rolling resistance (PFC rrlinear): uncomment once the engine has material.rr_fric
-    # - {key: material.rr_fric, low: 0.0, high: 0.3, log: false, relative_to: ""}
+    - {key: material.rr_fric, low: 0.0, high: 0.3, log: false, relative_to: ""} # rolling resistance (PFC rrlinear)
   screening:                    # `snakemake --cores all screen_material`: Morris elementary effects (SALib) over the same box
     trajectories: 4             # Morris trajectories r: r (k + 1) evaluations for k parameters
     levels: 4                   # grid levels per parameter
