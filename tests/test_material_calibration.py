@@ -110,6 +110,16 @@ def test_a_relative_entry_scales_with_its_reference(cfg):
     assert run_ids(evaluation_config(cfg, ov, "again")) == run_ids(merged)
 
 
+def test_an_optional_key_absent_from_the_base_is_set_by_the_proposal(cfg):
+    """material.rr_fric is optional (absent = 0 = off): a box entry on it sets it."""
+    assert "rr_fric" not in cfg["material"]
+    box = [{"key": "material.rr_fric", "low": 0.0, "high": 0.3, "log": False,
+            "relative_to": ""}]
+    ov = overlay_of({"material.rr_fric": 0.12}, box, cfg)
+    assert ov == {"material": {"rr_fric": 0.12}}
+    assert evaluation_config(cfg, ov, "test")["material"]["rr_fric"] == 0.12
+
+
 def test_a_round_asked_again_gets_its_trials_back(cfg, tmp_path):
     sec = section(cfg)
     fp = fingerprint(cfg, sec)

@@ -63,9 +63,16 @@ def calibration_base(cfg: Mapping, basedir) -> dict:
         raise ConfigError(f"calibrate_material.base_configfile {name}:\n{err}") from err
 
 
-def _get(cfg: Mapping, dotted: str):
+_REQUIRED = object()
+
+
+def _get(cfg: Mapping, dotted: str, default=_REQUIRED):
+    """The value at a dotted key; ``default`` where an optional key is absent (e.g.
+    material.rr_fric, absent = 0 = off)."""
     node = cfg
     for part in dotted.split("."):
+        if default is not _REQUIRED and (not isinstance(node, Mapping) or part not in node):
+            return default
         node = node[part]
     return node
 
@@ -86,7 +93,7 @@ def overlay_of(params: Mapping[str, float], box: Sequence[Mapping], base: Mappin
         parts = dotted.split(".")
         for part in parts[:-1]:
             node = node.setdefault(part, {})
-        leaf = _get(base, dotted)
+        leaf = _get(base, dotted, 0.0)            # an optional key absent: a float
         node[parts[-1]] = (
             int(round(x)) if isinstance(leaf, int) and not isinstance(leaf, bool) else x
         )
