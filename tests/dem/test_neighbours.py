@@ -138,7 +138,8 @@ def test_carry_history_copies_surviving_pairs_and_counts_lost_bonds(rho, rng):
     bonded = (rng.random(oi.size) < 0.5).astype(np.uint8)
     moved = m.pos_m + rng.normal(scale=2e-4, size=m.pos_m.shape)
     ni, nj = build_pairs(moved, m.radius_m, m.body, m.fixed, skin)
-    s2, f2, b2, lost = carry_history(oi, oj, shear, fn, bonded, ni, nj, m.n_balls)
+    rmom = rng.normal(size=(oi.size, 3))
+    s2, f2, b2, r2, lost = carry_history(oi, oj, shear, fn, bonded, rmom, ni, nj, m.n_balls)
     old = {(a, b): k for k, (a, b) in enumerate(zip(oi, oj))}
     survived = 0
     for k, key in enumerate(zip(ni, nj)):
@@ -146,8 +147,9 @@ def test_carry_history_copies_surviving_pairs_and_counts_lost_bonds(rho, rng):
             q = old[key]
             survived += 1
             assert np.array_equal(s2[k], shear[q]) and f2[k] == fn[q] and b2[k] == bonded[q]
+            assert np.array_equal(r2[k], rmom[q])
         else:
-            assert np.all(s2[k] == 0.0) and f2[k] == 0.0 and b2[k] == 0
+            assert np.all(s2[k] == 0.0) and f2[k] == 0.0 and b2[k] == 0 and np.all(r2[k] == 0.0)
     new = set(zip(ni, nj))
     expected_lost = sum(1 for key, q in old.items() if bonded[q] and key not in new)
     assert lost == expected_lost > 0

@@ -41,7 +41,7 @@ from .integrate import (
 from .neighbours import build_pairs, carry_history, max_displacement2
 from .ordering import spatial_order
 from .parallel import SCHED_PAR, SCHED_SER, SCHED_SIZE
-from .rolling import carry_moments, reference_rolling
+from .rolling import reference_rolling
 from .serial import NEED_NONE, NEED_REBUILD, NEED_WALLS
 
 log = logging.getLogger("soilimpact.dem")
@@ -239,21 +239,17 @@ class Simulation:
         if self.fmag.shape[0] != m.n_balls:
             self.fmag = np.zeros(m.n_balls)
         new_i, new_j = build_pairs(m.pos_m, m.radius_m, m.body, m.fixed, self.skin_m)
-        old_i, old_j = m.pair_i, m.pair_j
-        shear, fn, bonded, lost = carry_history(m.pair_i, m.pair_j, m.pair_shear_N,
-                                                m.pair_fn_N, m.pair_bonded, new_i, new_j,
-                                                m.n_balls)
+        # the rolling moments are carried only where they may be non-zero
+        rolling = self.params.rr_fric > 0.0 or m.pair_rmom_N_m.any()
+        old_rmom = m.pair_rmom_N_m if rolling else np.zeros((0, 3))
+        shear, fn, bonded, rmom, lost = carry_history(m.pair_i, m.pair_j, m.pair_shear_N,
+                                                      m.pair_fn_N, m.pair_bonded, old_rmom,
+                                                      new_i, new_j, m.n_balls)
         if lost:
             log.warning("%d bonded pairs separated beyond the Verlet skin: counted broken", lost)
             self.lost_bonds += lost
         m.pair_i, m.pair_j = new_i, new_j
-        m.pair_shear_N, m.pair_fn_N, m.pair_bonded = shear, fn, bonded
-        old_rmom = m.pair_rmom_N_m
-        if old_rmom.shape[0] == old_i.shape[0] and (self.params.rr_fric > 0.0
-                                                    or old_rmom.any()):
-            m.pair_rmom_N_m = carry_moments(old_i, old_j, old_rmom, new_i, new_j, m.n_balls)
-        else:
-            m.pair_rmom_N_m = np.zeros((new_i.shape[0], 3))
+        m.pair_shear_N, m.pair_fn_N, m.pair_bonded, m.pair_rmom_N_m = shear, fn, bonded, rmom
         m.pos_ref_m = m.pos_m.copy()
         self.n_rebuilds += 1
         self.update_timestep()

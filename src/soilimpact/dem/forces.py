@@ -40,7 +40,7 @@ from .contact import (
     wall_constants,
     wall_relative_velocity,
 )
-from .rows import add3, set3, sub3
+from .rows import add3, pair_offset, set3, sub3
 from .walls import wall_contact
 
 ERR_OVERLAP = 1
@@ -122,7 +122,6 @@ def walls_dashpot_power(wfn, walls, balls, law, dt):
      wrmom) = walls
     (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
      pos_ref) = balls
-    dp_mode = law.dp_mode
     total = 0.0
     for w in range(wkind.shape[0]):
         if not wactive[w]:
@@ -140,7 +139,7 @@ def walls_dashpot_power(wfn, walls, balls, law, dt):
                                         (vel[i, 0], vel[i, 1], vel[i, 2]),
                                         (angvel[i, 0], angvel[i, 1], angvel[i, 2]),
                                         (wvel[w, 0], wvel[w, 1], wvel[w, 2]), kn, ks, cn, cs,
-                                        wfric[w], dp_mode, dt)
+                                        wfric[w], law.dp_mode, dt)
     return total
 
 
@@ -171,20 +170,12 @@ def pair_forces(pairs, balls, ran, law, dt, max_overlap_fraction, energy, err):
     pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pair_rmom = pairs
     (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
      pos_ref) = balls
-    strain = 0.0
-    dash = 0.0
-    slip = 0.0
-    brk = 0.0
+    strain = dash = slip = brk = 0.0                # J: the energy terms of the call
     for p in range(pair_i.shape[0]):
-        i = pair_i[p]
-        j = pair_j[p]
-        dx = pos[j, 0] - pos[i, 0]
-        dy = pos[j, 1] - pos[i, 1]
-        dz = pos[j, 2] - pos[i, 2]
-        ri = radius[i]
-        rj = radius[j]
+        i, j = pair_i[p], pair_j[p]
+        dx, dy, dz, d2 = pair_offset(pos, i, j)
+        ri, rj = radius[i], radius[j]
         rsum = ri + rj
-        d2 = dx * dx + dy * dy + dz * dz
         bonded = pair_bonded[p]
         if bonded == 0 and d2 >= rsum * rsum:
             if ran[p]:                             # its last step was the one before
@@ -249,12 +240,7 @@ def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
      wrmom) = walls
     (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
      pos_ref) = balls
-    dp_mode = law.dp_mode
-    strain = 0.0
-    dash = 0.0
-    slip = 0.0
-    brk = 0.0
-    work = 0.0
+    strain = dash = slip = brk = work = 0.0         # J: the energy terms of the call
     for w in range(wkind.shape[0]):
         if not wactive[w]:
             continue
@@ -271,7 +257,7 @@ def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
                         overlap, nx, ny, nz, r, (vel[i, 0], vel[i, 1], vel[i, 2]),
                         (angvel[i, 0], angvel[i, 1], angvel[i, 2]),
                         (wvel[w, 0], wvel[w, 1], wvel[w, 2]), kn, ks, cn, cs, wfric[w],
-                        dp_mode, dt)
+                        law.dp_mode, dt)
                     wfn[i, w] = 0.0
                 wshear[i, w, 0] = 0.0
                 wshear[i, w, 1] = 0.0
@@ -289,7 +275,7 @@ def wall_forces(walls, balls, wfn, law, dt, max_overlap_fraction, energy, err):
             kn, ks, cn, cs = wall_constants(r, mass[i], wmass[w], law)
             fn, fsx, fsy, fsz, fdn, fdx, fdy, fdz, bnew, d_slip, d_bond = linear_cbond(
                 nx, ny, nz, overlap, vrx, vry, vrz, wshear[i, w, 0], wshear[i, w, 1],
-                wshear[i, w, 2], 0, kn, ks, cn, cs, wfric[w], dp_mode, (0.0, 0.0, False), dt)
+                wshear[i, w, 2], 0, kn, ks, cn, cs, wfric[w], law.dp_mode, (0.0, 0.0, False), dt)
             wshear[i, w, 0] = fsx
             wshear[i, w, 1] = fsy
             wshear[i, w, 2] = fsz

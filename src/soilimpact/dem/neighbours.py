@@ -20,6 +20,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from .rows import set3
+
 #: a grid of binned balls, as ``_search`` reads it: ``_bin``'s (dense, cstart, skeys, order,
 #: sp, cx, cy, cz) and the grid's cells per axis (nx, ny, nz)
 Grid = namedtuple("Grid", ["dense", "cstart", "skeys", "order", "sp", "cx", "cy", "cz", "nx",
@@ -285,8 +287,10 @@ def build_pairs(pos, radius, body, fixed, skin):
 
 
 @njit(cache=True)
-def carry_history(old_i, old_j, old_shear, old_fn, old_bonded, new_i, new_j, n_balls):
-    """Copy each surviving pair's history into the new list; count bonds that were lost.
+def carry_history(old_i, old_j, old_shear, old_fn, old_bonded, old_rmom, new_i, new_j, n_balls):
+    """Copy each surviving pair's history (shear force, normal force, bond flag and, where
+    old_rmom has a row per old pair, the rolling moment; rolling.py) into the new list;
+    count bonds that were lost. Returns (shear, fn, bonded, rmom, lost bonds).
 
     Both lists are sorted by the key i * n + j, so a single merge pass suffices.
     """
@@ -294,6 +298,8 @@ def carry_history(old_i, old_j, old_shear, old_fn, old_bonded, new_i, new_j, n_b
     shear = np.zeros((m, 3))
     fn = np.zeros(m)
     bonded = np.zeros(m, np.uint8)
+    rmom = np.zeros((m, 3))
+    with_rmom = old_rmom.shape[0] == old_i.shape[0]
     lost_bonds = 0
     p = 0
     for q in range(old_i.shape[0]):
@@ -301,14 +307,14 @@ def carry_history(old_i, old_j, old_shear, old_fn, old_bonded, new_i, new_j, n_b
         while p < m and new_i[p] * n_balls + new_j[p] < ko:
             p += 1
         if p < m and new_i[p] * n_balls + new_j[p] == ko:
-            shear[p, 0] = old_shear[q, 0]
-            shear[p, 1] = old_shear[q, 1]
-            shear[p, 2] = old_shear[q, 2]
+            set3(shear, p, 0, old_shear[q, 0], old_shear[q, 1], old_shear[q, 2])
             fn[p] = old_fn[q]
             bonded[p] = old_bonded[q]
+            if with_rmom:
+                set3(rmom, p, 0, old_rmom[q, 0], old_rmom[q, 1], old_rmom[q, 2])
         elif old_bonded[q]:
             lost_bonds += 1
-    return shear, fn, bonded, lost_bonds
+    return shear, fn, bonded, rmom, lost_bonds
 
 
 @njit(cache=True, inline="always")

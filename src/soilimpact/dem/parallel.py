@@ -25,8 +25,8 @@ from .bundles import Window
 from .contact_lists import BALL_BLOCK, block_displacements, classify, pack_balls, unpack_balls
 from .forces import ERR_OVERLAP
 from .intrinsics import atomic_add, atomic_cas, atomic_load, atomic_store, cpu_relax, cycle_counter
-from .rolling import fast_rolling, stored_rolling_energy
-from .serial import NEED_NONE, contacts_dashpot_power, finish_step, serial_cycle, strain_energy
+from .rolling import fast_rolling
+from .serial import NEED_NONE, close_call, contacts_dashpot_power, finish_step, serial_cycle
 from .sweep import NX, cross_group, range_step
 
 # Threads on a shared machine: a cycle in parallel lasts as long as its slowest range,
@@ -541,10 +541,6 @@ def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, 
     sched[5] = backoff
     sched[6] = probe
     if done > 0:
-        energy[2] += 0.25 * dt * contacts_dashpot_power(pairs, sc, law, wout, walls, True, dt)
-        energy[1] = strain_energy(pairs, balls.radius, law, wout, sc.wc_ball, sc.bw_w, sc.wk,
-                                  walls.shear)
-        if law.rolling:
-            energy[1] += stored_rolling_energy(pairs, balls.radius, law, walls.rmom, sc)
+        close_call(energy, pairs, balls, walls, sc, law, wout, dt)
     unpack_balls(bs, pos, vel, angvel)
     return done, need

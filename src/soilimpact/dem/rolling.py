@@ -30,7 +30,6 @@ stability bound sqrt(I / k) by at most sqrt(2); the engine's step (at most that 
 """
 import math
 
-import numpy as np
 from numba import njit
 
 from .contact import (
@@ -42,6 +41,7 @@ from .contact import (
 )
 from .contact_lists import BS_W
 from .energy import E_BOND, E_SLIP, E_STRAIN
+from .rows import pair_offset
 from .walls import wall_contact
 
 
@@ -59,19 +59,12 @@ def pairs_rolling(pair_i, pair_j, rmom, x, w, w0, radius, law, dt, tq, t0):
     moments' history rmom), +M added to tq[j, t0:t0 + 3] and -M to tq[i, ...] in pair order.
     Returns (stored, slip, released) energies (J)."""
     rr_fric = law.rr_fric
-    stored = 0.0
-    slip = 0.0
-    rel = 0.0
+    stored = slip = rel = 0.0                       # J: the energy terms of the pass
     for p in range(pair_i.shape[0]):
-        i = pair_i[p]
-        j = pair_j[p]
-        dx = x[j, 0] - x[i, 0]
-        dy = x[j, 1] - x[i, 1]
-        dz = x[j, 2] - x[i, 2]
-        ri = radius[i]
-        rj = radius[j]
+        i, j = pair_i[p], pair_j[p]
+        dx, dy, dz, d2 = pair_offset(x, i, j)
+        ri, rj = radius[i], radius[j]
         rsum = ri + rj
-        d2 = dx * dx + dy * dy + dz * dz
         if d2 >= rsum * rsum or d2 == 0.0:          # apart (d = 0: the force loop's error)
             rmom[p, 0] = 0.0
             rmom[p, 1] = 0.0
@@ -128,18 +121,11 @@ def reference_rolling(pairs, balls, walls, law, dt, energy):
     """The pass of one cycle of the reference loop: into balls.torque (zeroed before), every
     pair, then every ball against every active wall (as forces.wall_forces); the energies
     booked (module docstring). The bundles of bundles.py."""
-    pos = balls.pos
-    angvel = balls.angvel
-    radius = balls.radius
-    torque = balls.torque
+    (pos, vel, angvel, force, torque, fmag, radius, mass, inertia, fixed, body, offset,
+     pos_ref) = balls
     stored, slip, rel = pairs_rolling(pairs.i, pairs.j, pairs.rmom, pos, angvel, 0, radius,
                                       law, dt, torque, 0)
-    wkind = walls.kind
-    wpoint = walls.point
-    wdir = walls.dir
-    wradius = walls.radius
-    wextent = walls.extent
-    rm = walls.rmom
+    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear, rm = walls
     for wl in range(wkind.shape[0]):
         if not walls.active[wl]:
             continue
@@ -170,20 +156,12 @@ def fast_rolling(pairs, balls, walls, sc, law, dt, energy):
     the reference's expressions); the others cannot touch and hold no moment
     (engine.Simulation._prepare_walls). Slip and released energies booked; the stored one
     is evaluated at the end of a call (``stored_rolling_energy``)."""
-    bs = sc.bs
-    acc = sc.acc
+    (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf) = sc
     radius = balls.radius
     _, slip, rel = pairs_rolling(pairs.i, pairs.j, pairs.rmom, bs, bs, BS_W, radius, law, dt,
                                  acc, 3)
-    wkind = walls.kind
-    wpoint = walls.point
-    wdir = walls.dir
-    wradius = walls.radius
-    wextent = walls.extent
-    rm = walls.rmom
-    wc_ball = sc.wc_ball
-    bw_w = sc.bw_w
-    wk = sc.wk
+    wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear, rm = walls
     for c in range(wc_ball.shape[0]):
         b = wc_ball[c]
         wl = bw_w[c]
@@ -204,39 +182,18 @@ def fast_rolling(pairs, balls, walls, sc, law, dt, energy):
 def stored_rolling_energy(pairs, radius, law, wrm, sc):
     """Energy stored in the rolling springs of all contacts (the pairs' moments, then the
     wall candidates'): the fast kernels' part of E_STRAIN at the end of a call."""
-    rmom = pairs.rmom
-    pair_i = pairs.i
-    pair_j = pairs.j
+    pair_i, pair_j, pair_shear, pair_fn, pair_bonded, rmom = pairs
     total = 0.0
     for p in range(rmom.shape[0]):
         if rmom[p, 0] == 0.0 and rmom[p, 1] == 0.0 and rmom[p, 2] == 0.0:
             continue
         _, kr, _ = pair_rolling_stiffness(radius[pair_i[p]], radius[pair_j[p]], law)
         total += rolling_energy(rmom[p, 0], rmom[p, 1], rmom[p, 2], kr)
-    wc_ball = sc.wc_ball
-    bw_w = sc.bw_w
-    wk = sc.wk
+    (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf) = sc
     for c in range(wc_ball.shape[0]):
         b = wc_ball[c]
         wl = bw_w[c]
         r = radius[b]
         total += rolling_energy(wrm[b, wl, 0], wrm[b, wl, 1], wrm[b, wl, 2], wk[c, 1] * r * r)
     return total
-
-
-@njit(cache=True)
-def carry_moments(old_i, old_j, old_rmom, new_i, new_j, n_balls):
-    """Each surviving pair's rolling moment copied into the new pair list (as
-    neighbours.carry_history the shear force; both lists sorted by i * n + j)."""
-    m = new_i.shape[0]
-    rmom = np.zeros((m, 3))
-    p = 0
-    for q in range(old_i.shape[0]):
-        ko = old_i[q] * n_balls + old_j[q]
-        while p < m and new_i[p] * n_balls + new_j[p] < ko:
-            p += 1
-        if p < m and new_i[p] * n_balls + new_j[p] == ko:
-            rmom[p, 0] = old_rmom[q, 0]
-            rmom[p, 1] = old_rmom[q, 1]
-            rmom[p, 2] = old_rmom[q, 2]
-    return rmom

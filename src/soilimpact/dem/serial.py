@@ -211,6 +211,18 @@ def contacts_dashpot_power(pairs, sc, law, wout, walls, with_walls, dt):
     return total
 
 
+@njit(cache=True)
+def close_call(energy, pairs, balls, walls, sc, law, wout, dt):
+    """The end of a call of the fast kernels (serial or threaded): the closing quarter of its
+    contacts' dashpot work (forces.py) and the energy stored in the springs (and rolling
+    springs, rolling.py) at its last state."""
+    energy[2] += 0.25 * dt * contacts_dashpot_power(pairs, sc, law, wout, walls, True, dt)
+    energy[1] = strain_energy(pairs, balls.radius, law, wout, sc.wc_ball, sc.bw_w, sc.wk,
+                              walls.shear)
+    if law.rolling:
+        energy[1] += stored_rolling_energy(pairs, balls.radius, law, walls.rmom, sc)
+
+
 @njit(cache=True, inline="always")
 def serial_cycle(final, d2now, xlist, xbuf, pe, be, wout, balls, clumps, walls, pairs, sc, law,
                  control, energy, err):
@@ -273,11 +285,6 @@ def advance_serial(n, balls, clumps, walls, pairs, sc, law, control, energy, err
         if need != NEED_NONE:
             break
     if done > 0:
-        energy[2] += 0.25 * dt * contacts_dashpot_power(      # ... and closes them
-            pairs, sc, law, wout, walls, True, dt)
-        energy[1] = strain_energy(pairs, balls.radius, law, wout, sc.wc_ball, sc.bw_w, sc.wk,
-                                  walls.shear)
-        if law.rolling:
-            energy[1] += stored_rolling_energy(pairs, balls.radius, law, walls.rmom, sc)
+        close_call(energy, pairs, balls, walls, sc, law, wout, dt)   # ... and closes them
     unpack_balls(bs, pos, vel, angvel)
     return done, need
