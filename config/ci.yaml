@@ -125,6 +125,7 @@ calibrate_material:             # issue 30: `snakemake --cores all calibrate_mat
   seed: 1                       # the optimizer's seed (optuna TPE; round k uses seed * 1000 + k)
   n_startup_trials: 8           # random proposals before TPE models the misfit
   penalty_misfit: 1.0           # misfit told for an evaluation without the zero-velocity measures (the inverse sweep's defined misfits: <= 0.53)
+  cap_factor: 4.0               # an impactor still moving at the automatic cap continues to this many times it (then truncated: the penalty)
   landscape_axes: importance    # landscape axes: importance (optuna fANOVA on the history) | screening (Morris mu*: runs screen_material first)
   box:                          # key, range (its unit), log scale; relative_to: the range is of key / that key ("" = of the value)
     - {key: material.cb_tenf_N, low: 0.1, high: 100.0, log: true, relative_to: ""}

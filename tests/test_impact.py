@@ -376,3 +376,27 @@ def test_reaching_the_automatic_cap_fails_the_job_and_a_raised_cap_resumes(gas_f
                              *[tmp_path / f"ref_{p.name}" for p in paths], sample_steps=50)
     for k in ("eps1", "time_to_zero_velocity_s", "steps", "eps1_at_end", "time_end_s"):
         assert resumed[k] == ref[k], k
+
+
+def test_an_evaluation_past_the_automatic_cap_continues_to_cap_factor_times_it(
+        gas_file, tmp_path, monkeypatch):
+    """cap_factor (the calibration's evaluations): an impactor still moving at the automatic
+    cap goes on from the checkpoint to cap_factor times the cap, within one job, to the bits
+    of a run under that cap as an explicit one; too small a factor ends it truncated."""
+    path, meta = gas_file
+    monkeypatch.setattr(impact_run, "CAP_LENGTH_TIMES", 0.1)   # read by run.auto_max_time_s
+    monkeypatch.setattr(impact_run, "CAP_TRANSIT_TIMES", 0.0)
+    paths = [tmp_path / f for f in ("m.json", "r.h5", "r.xdmf")]
+    m = imp_mod.impact_job(path, 2.0, MATERIAL, _gas_impact(meta), DEM, *paths,
+                           sample_steps=50, checkpoint_path=tmp_path / "c.h5", cap_factor=50.0)
+    assert m["stop_reason"] != "max_time" and m["eps1"] is not None
+    cap_s = m["max_time_extended_to_s"]
+    assert cap_s / 50.0 < m["time_to_zero_velocity_s"] < cap_s   # past the automatic cap
+    ref = imp_mod.impact_job(path, 2.0, MATERIAL, _gas_impact(meta, max_time_s=cap_s), DEM,
+                             *[tmp_path / f"ref_{p.name}" for p in paths], sample_steps=50)
+    for k in ("eps1", "time_to_zero_velocity_s", "steps", "eps1_at_end", "time_end_s"):
+        assert m[k] == ref[k], k
+    short = imp_mod.impact_job(path, 2.0, MATERIAL, _gas_impact(meta), DEM,
+                               *[tmp_path / f"s_{p.name}" for p in paths], sample_steps=50,
+                               checkpoint_path=tmp_path / "s.h5", cap_factor=1.5)
+    assert short["truncated"] and short["eps1"] is None

@@ -66,6 +66,8 @@ use rule impact as impact_calibration with:
         # a material the contact model cannot represent (a blow-up) is an evaluation's
         # result: it gets the penalty misfit
         record_blowup=True,
+        # an impactor still moving at the automatic cap continues to this many times it
+        cap_factor=config["calibrate_material"]["cap_factor"],
 
 
 # ---- the optimizer's rounds

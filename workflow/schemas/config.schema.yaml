@@ -397,7 +397,7 @@ properties:
     type: object
     additionalProperties: false
     required: [base_configfile, budget_evaluations, batch_size, seed, n_startup_trials, penalty_misfit,
-               landscape_axes, box, screening, confirm_replicates]
+               cap_factor, landscape_axes, box, screening, confirm_replicates]
     properties:
       base_configfile:
         description: The configuration the evaluations vary (a path relative to the repository root, validated like the study's); "" = the configuration Snakemake runs with. Default the reduced column config/ci.yaml. Outputs go under the running configuration's outdir, calibrate_material/.
@@ -419,6 +419,10 @@ properties:
       penalty_misfit:
         description: The misfit (dimensionless) told to the optimizer for an evaluation whose misfit is undefined (an impactor that did not stop within the run, a blow-up); history.csv marks it `penalty`. > 0.
         $ref: "#/$defs/positive_number"
+      cap_factor:
+        description: An evaluation's impact whose impactor still moves at the automatic cap (impact.max_time_s = auto, which stops the study's own impacts with an error) continues from its checkpoint to this many times the cap; one still moving then ends truncated and gets penalty_misfit. >= 1 (1 - the study's error).
+        type: number
+        minimum: 1
       landscape_axes:
         description: How the landscape figure picks its two parameters - importance (optuna's fANOVA importance over the history) or screening (Morris mu*, which makes calibrate_material run screen_material first).
         enum: [importance, screening]

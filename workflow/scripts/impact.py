@@ -11,4 +11,5 @@ with rule_log(snakemake.log[0]):
                snakemake.params.impact, snakemake.params.dem, snakemake.output.metrics,
                snakemake.output.run, snakemake.output.xdmf,
                checkpoint_path=snakemake.params.checkpoint,
-               record_blowup=bool(getattr(snakemake.params, "record_blowup", False)))
+               record_blowup=bool(getattr(snakemake.params, "record_blowup", False)),
+               cap_factor=float(getattr(snakemake.params, "cap_factor", 1.0)))

@@ -23,7 +23,7 @@ from soilimpact.stages.provenance import file_sha256
 from .files import _clean, blowup_outputs, write_metrics, write_run, xdmf_grids
 from .impactor import add_impactor
 from .metrics import _mm, impact_metrics
-from .run import CLEARANCE_M, IMPACT_DEFAULTS, SAMPLE_STEPS, run_impact
+from .run import CLEARANCE_M, IMPACT_DEFAULTS, SAMPLE_STEPS, ImpactCapError, run_impact
 
 log = logging.getLogger("soilimpact.impact")
 
@@ -35,7 +35,7 @@ CAP_KEYS = ("max_time_s",)
 
 def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_path, xdmf_path,
                sample_steps=SAMPLE_STEPS, code_version=None, clearance_m=CLEARANCE_M,
-               axis_xy=(0.0, 0.0), checkpoint_path=None, record_blowup=False):
+               axis_xy=(0.0, 0.0), checkpoint_path=None, record_blowup=False, cap_factor=1.0):
     """One velocity of the study: column file in, run.h5 + run.xdmf + metrics.json out.
 
     material, impact, dem: those config sections as in config.yaml (mm keys; converted
@@ -48,6 +48,11 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
     record_blowup: a numerical blow-up (BlowUpError) is a result, not a failure: only for
     sensitivity variants, where a reading of the parameters may be one the contact model
     cannot represent. The outputs then say so (``blowup_outputs``) instead of the job failing.
+    cap_factor > 1 (with a checkpoint): an impactor still moving at the automatic cap
+    (ImpactCapError) is continued from the checkpoint to cap_factor times that cap, as an
+    explicit one; a run still moving then ends truncated (no zero-velocity measures). For
+    the calibration's evaluations, whose materials span strong and weak columns; the study
+    keeps 1 (the error, which says what to raise).
     Returns the metrics.
     """
     t0 = time.perf_counter()
@@ -96,10 +101,22 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
     n_bonds = int(sim.model.pair_bonded.sum())
     log.info("impact v0 = %g m/s: %d column balls (%d bonds), impactor %s (%d pebbles), "
              "dt %.3g s", v0_m_s, nc, n_bonds, imp.shape, imp.n_pebbles, sim.dt_s)
+    extended_s = None
     try:
-        run = run_impact(sim, imp, v0_m_s, imp_cfg, sample_steps=sample_steps,
-                         progress=dem_si["progress_interval_s"], clearance_m=clearance_m,
-                         checkpointer=ck, resume=resume)
+        try:
+            run = run_impact(sim, imp, v0_m_s, imp_cfg, sample_steps=sample_steps,
+                             progress=dem_si["progress_interval_s"], clearance_m=clearance_m,
+                             checkpointer=ck, resume=resume)
+        except ImpactCapError as err:
+            if cap_factor <= 1.0 or ck is None:
+                raise
+            extended_s = cap_factor * err.max_time_s
+            log.warning("%s -- continued to %g times the automatic cap: %.4g s (cap_factor)",
+                        err, cap_factor, extended_s)
+            sim, prog, extra = ck.load()           # saved at the cap (run_impact)
+            run = run_impact(sim, imp, v0_m_s, dict(imp_cfg, max_time_s=extended_s),
+                             sample_steps=sample_steps, progress=dem_si["progress_interval_s"],
+                             clearance_m=clearance_m, checkpointer=ck, resume=(prog, extra))
     except BlowUpError as err:
         if not record_blowup:
             raise
@@ -112,6 +129,8 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
     metrics = impact_metrics(run, imp, v0_m_s,
                              slow_fraction=dict(IMPACT_DEFAULTS, **imp_cfg)["slow_speed_fraction"])
     metrics["d0_packing_mm"] = _mm(meta.get("d0_m"))
+    if extended_s is not None:        # the automatic cap reached, the run continued to this
+        metrics["max_time_extended_to_s"] = extended_s
     effective = dict(col_cfg)
     effective.update(sections)
     attrs = {"stage": "impact", "v0_m_s": float(v0_m_s), "config": effective,

@@ -48,7 +48,12 @@ IMPACT_DEFAULTS = {"max_time_s": "auto", "post_zero_transit_times": 20.0,
 
 class ImpactCapError(RuntimeError):
     """The impactor had not come to zero velocity within the automatic max_time_s: the run
-    went wrong or the cap is too short for this material; the message says what to raise."""
+    went wrong or the cap is too short for this material; the message says what to raise.
+    ``max_time_s``: the cap that was reached (s after first contact)."""
+
+    def __init__(self, message, max_time_s=float("nan")):
+        super().__init__(message)
+        self.max_time_s = float(max_time_s)
 
 
 def elastic_transit_time_s(radius_m, mass_kg, params, length_m):
@@ -461,7 +466,8 @@ def run_impact(sim, imp, v0_m_s, impact_si, sample_steps=SAMPLE_STEPS, progress=
                 f"{CAP_LENGTH_TIMES:g} L0/v0 + {CAP_TRANSIT_TIMES:g} elastic transit times) "
                 f"was reached. Set impact.max_time_s to a larger number of seconds (e.g. "
                 f"{2 * max_time:.3g}) and run the job again"
-                + ("; it resumes from its checkpoint." if checkpointer is not None else "."))
+                + ("; it resumes from its checkpoint." if checkpointer is not None else "."),
+                max_time_s=max_time)
         else:
             cur["stage"] = "max_time"
             log.warning("explicit cap: the impactor did not come to zero velocity within "
