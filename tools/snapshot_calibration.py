@@ -11,12 +11,12 @@ misfit, and the wall time of the evaluations from their rule logs, next to the c
 best.json, history.csv, the convergence and landscape figures, verdict.md and, where they
 exist, the screening and confirmation tables and figures.
 """
-import datetime as dt
 import json
-import re
 import shutil
 import sys
 from pathlib import Path
+
+from soilimpact.stages.rulelog import log_span
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results")
 dest = Path(sys.argv[2] if len(sys.argv) > 2 else "docs/results_ci/calibrate_material")
@@ -34,17 +34,9 @@ for rel in ("best.json", "history.csv", "convergence.png", "landscape.png", "ver
         shutil.copy2(src, dest / src.name)
         copied.append(src.name)
 best = json.loads((cal / "best.json").read_text())
-STAMP = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d),(\d{3}) ")
 
 
-def _span(log):
-    stamps = [dt.datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S")
-              + dt.timedelta(milliseconds=int(m.group(2)))
-              for m in map(STAMP.match, log.read_text(errors="replace").splitlines()) if m]
-    return (min(stamps), max(stamps)) if stamps else None
-
-
-spans = [s for s in map(_span, sorted((out / "logs" / "calibrate_material").rglob("*.log")))
+spans = [s for s in map(log_span, sorted((out / "logs" / "calibrate_material").rglob("*.log")))
          if s is not None]
 jobs_min = sum((b - a).total_seconds() for a, b in spans) / 60
 wall_min = ((max(b for _, b in spans) - min(a for a, _ in spans)).total_seconds() / 60

@@ -10,12 +10,12 @@ Writes DEST/README.md listing the command, the code version recorded by every jo
 packing's and each impact's wall time and steps (the configuration and package versions
 are in DEST/provenance.txt), so a reader sees the outcome of a run without running anything.
 """
-import datetime as dt
 import json
-import re
 import shutil
 import sys
 from pathlib import Path
+
+from soilimpact.stages.rulelog import log_span
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results")
 dest = Path(sys.argv[2] if len(sys.argv) > 2 else "docs/results")
@@ -50,17 +50,9 @@ for m in sorted(out.glob("impact/v*/metrics.json"), key=lambda p: float(p.parent
                 f"{'n/a' if tz is None else f'{tz * 1e3:.1f}'} | {end * 1e3:.1f} | "
                 f"{d.get('stop_reason')} |")
 # per-stage wall times from the rule logs' time stamps (rulelog: first and last line)
-STAMP = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d),(\d{3}) ")
 
 
-def _span(log):
-    stamps = [dt.datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S")
-              + dt.timedelta(milliseconds=int(m.group(2)))
-              for m in map(STAMP.match, log.read_text(errors="replace").splitlines()) if m]
-    return (min(stamps), max(stamps)) if stamps else None
-
-
-spans = {str(p.relative_to(out / "logs").with_suffix("")): _span(p)
+spans = {str(p.relative_to(out / "logs").with_suffix("")): log_span(p)
          for p in sorted((out / "logs").rglob("*.log"))}
 spans = {k: v for k, v in spans.items() if v is not None and not k.startswith("variants")}
 stage_rows = [f"| {k} | {(b - a).total_seconds() / 60:.1f} |"

@@ -7,7 +7,9 @@ log is where the reason is, so it must survive the failure.
 from __future__ import annotations
 
 import contextlib
+import datetime as dt
 import logging
+import re
 from pathlib import Path
 
 from soilimpact import code_version
@@ -32,3 +34,16 @@ def rule_log(path, name: str = "soilimpact"):
     finally:
         logger.removeHandler(handler)
         handler.close()
+
+
+# a line's time stamp as rule_log writes it (logging's asctime: "2026-12-21 23:19:46,123")
+_STAMP = re.compile(r"^(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d),(\d{3}) ")
+
+
+def log_span(path):
+    """(first, last) time stamp of a rule log (datetime), None without any: the job's span."""
+    stamps = [dt.datetime.strptime(m.group(1), "%Y-%m-%d %H:%M:%S")
+              + dt.timedelta(milliseconds=int(m.group(2)))
+              for m in map(_STAMP.match, Path(path).read_text(errors="replace").splitlines())
+              if m]
+    return (min(stamps), max(stamps)) if stamps else None
