@@ -78,6 +78,8 @@ settling:                       # protocol step 2 (docs/study.md §3)
   max_steps: 300000             # REDUCED (3000000); stop with an error if not reached
   rest_steps: 20000             # REDUCED (50000); step 3: rest after bonding and mould removal, at most
   rest_velocity_m_s: 5.0e-5       # step 3: the rest ends once no ball is faster than this
+  density_scaling:              # per stage: none | rotational (spins slowed, weights physical: docs/density_scaling.md)
+    {layers: none, pre_settling: none, settling: none, rest: none}
 
 impact:                         # protocol step 4 (docs/study.md §3)
   impactor_shape: clump         # clump (paper) | flat (exact rigid disc face)
@@ -104,7 +106,7 @@ calibration:                    # issue 8: Duncan-Chang a, b measured on the DEM
   max_axial_strain: 0.05        # end of each test (the deviator levels off by ~2 % in these columns)
   fit_strain_min: 0.005         # points with eps above this enter the fit (seating excluded)
   local_damping: 0.7            # as in PFC's lab tests (quasi-static stage)
-  density_scaling: false        # PFC density scaling of the tests: 1.6x fewer cycles, q and b within 2 % but a not within 10 % at paper scale (docs/density_scaling.md)
+  density_scaling: none         # none | rotational | full (PFC's; 1.6x fewer cycles, q and b within 2 % but a not within 10 % at paper scale: docs/density_scaling.md)
   servo_gain: 0.5               # PFC servo alpha of the confining wall
   servo_interval_steps: 20      # cycles between servo updates (and stop checks)
   record_interval_steps: 200    # cycles between points of the stress-strain curve

@@ -12,7 +12,7 @@ from synthetic_column import lattice_column
 
 CAL = {"sigma3_Pa": [0.0], "theory_sigma3_Pa": 0.0, "platen_speed_m_s": 0.01,
        "rate_check_speed_factor": 2.0, "rate_check_tolerance": 0.1, "max_axial_strain": 0.002,
-       "fit_strain_min": 0.0, "local_damping": 0.7, "density_scaling": False, "servo_gain": 0.5,
+       "fit_strain_min": 0.0, "local_damping": 0.7, "density_scaling": "none", "servo_gain": 0.5,
        "servo_interval_steps": 10, "record_interval_steps": 20,
        "max_consolidation_steps": 100000}
 DEM_SI = {"timestep_safety": 0.8, "steps_per_contact": 20.0,
@@ -62,19 +62,20 @@ def test_the_curve_ends_where_the_loading_stopped(tmp_path):
     assert CAL["max_axial_strain"] <= eps[-1] < 1.1 * CAL["max_axial_strain"]
 
 
-@pytest.mark.parametrize("scaled", [False, True], ids=["unscaled", "density-scaled"])
+@pytest.mark.parametrize("scaled", ["none", "full", "rotational"])
 def test_unconfined_compression_of_a_ball_stack_follows_its_springs(tmp_path, scaled):
     """Five touching balls on the floor (the lowest fixed) under the platen: quasi-static,
     the platen force is the series stiffness (platen-ball pi r E*, ball-ball pi r E*/2)
     times its travel, and sigma1 = F / (pi r^2 / (1 - eps)); with density scaling too
-    (the balls' moments of inertia raised past the rotational bound of ks = 100 kn: a
-    1.5x longer step, the same answer)."""
+    (PFC's, or of the rotation only: the balls' moments of inertia raised past the
+    rotational bound of ks = 100 kn, a 1.5x longer step, the same answer)."""
     r, n = 1e-3, 5
     path = tmp_path / "stack.h5"
     lattice_column(path, radius_m=r, column_radius_m=r, n_layers=n)
     res = compression_test(path, 0.0, dict(CAL, density_scaling=scaled), DEM_SI)
-    if scaled:
+    if scaled != "none":
         ref = compression_test(path, 0.0, CAL, DEM_SI)
+        assert res["density_scaling"]["mode"] == scaled
         assert res["density_scaling"]["inertia_factor_max"] > 1.0
         assert res["dt_s"] > 1.2 * ref["dt_s"]
         assert res["load_steps"] < ref["load_steps"] / 1.2

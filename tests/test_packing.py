@@ -229,10 +229,16 @@ def _kill_when(job, ckpt, ready):
 
 
 @pytest.mark.slow
-def test_killed_packing_resumes_bit_identical(tmp_path):
+@pytest.mark.parametrize("scaling", ["none", "mixed"])
+def test_killed_packing_resumes_bit_identical(tmp_path, scaling):
     """Killed during layer 2, resumed, killed again during settling, resumed: the column
-    equals that of an uninterrupted run in every dataset, bit for bit."""
+    equals that of an uninterrupted run in every dataset, bit for bit; also with the
+    stages' density scaling switching on and off from stage to stage (a resumed stage
+    keeps its scaled inertia and its step)."""
+    modes = {"none": {}, "mixed": {"layers": "rotational", "pre_settling": "none",
+                                   "settling": "rotational", "rest": "none"}}[scaling]
     cfg = tiny_config(tmp_path)
+    cfg["settling"]["density_scaling"].update(modes)
     cfg_file = tmp_path / "cfg.json"
     cfg_file.write_text(json.dumps(cfg))
     ref = _run([cfg_file, tmp_path / "ref.h5", tmp_path / "ref.json"])
@@ -291,8 +297,54 @@ def _settle_checkpointed(ckpt):
         return False
 
 
+@pytest.fixture(scope="module")
+def reduced_packings():
+    """config/ci.yaml's column (464 balls) as configured (no density scaling), the same with
+    rotational density scaling in the settling and the rest (the stages where ks = 100 kn
+    makes rotation bind the step), and as configured with the next seed; (qa, model) each."""
+    from soilimpact.stages.config import si
+    from soilimpact.stages.packing import make_column
+    runs = {}
+    for name, next_seed, mode in (("seed1", 0, "none"), ("seed1_rotational", 0, "rotational"),
+                                  ("seed2", 1, "none")):
+        cfg = load_config(REPO / "config" / "ci.yaml")
+        cfg["seed"] += next_seed
+        cfg["settling"]["density_scaling"].update(settling=mode, rest=mode)
+        sim, qa = make_column(si(cfg))
+        runs[name] = (qa, sim.model)
+    return runs
+
+
 @pytest.mark.slow
-def test_reduced_config_packing_meets_the_acceptance_criteria():
+def test_rotational_density_scaling_changes_the_packing_less_than_the_seed_does(
+        reduced_packings):
+    """Rotational density scaling of the settling and the rest (spins slowed, weights
+    physical): the settled column's porosity (whole and per layer), height, coordination
+    number and mean overlap differ from the unscaled run's by less than two packing seeds'
+    differ, in fewer settling cycles; the column comes out with the spheres' own inertia
+    and its qa.json says how each stage ran (docs/density_scaling.md)."""
+    from soilimpact.dem.state import sphere_inertia
+    qa0, _ = reduced_packings["seed1"]
+    qa1, model1 = reduced_packings["seed1_rotational"]
+    qa2, _ = reduced_packings["seed2"]
+    for key in ("porosity", "height_mm", "coordination_number",
+                "mean_overlap_over_mean_radius"):
+        assert abs(qa1[key] - qa0[key]) < abs(qa2[key] - qa0[key]), key
+    per_layer = [abs(a - b) for a, b in zip(qa1["porosity_per_layer"], qa0["porosity_per_layer"])]
+    seeds = [abs(a - b) for a, b in zip(qa2["porosity_per_layer"], qa0["porosity_per_layer"])]
+    assert max(per_layer) < max(seeds)
+    assert qa1["aratio_reached"] and qa1["settling_steps"] < 0.8 * qa0["settling_steps"]
+    assert np.array_equal(model1.inertia_kg_m2, sphere_inertia(model1.mass_kg,
+                                                               model1.radius_m))
+    ds = qa1["density_scaling"]
+    assert [ds[s]["mode"] for s in ("layers", "pre_settling", "settling", "rest")] == \
+        ["none", "none", "rotational", "rotational"]
+    assert ds["settling"]["inertia_factor"] == pytest.approx(2.464, abs=1e-3)
+    assert ds["settling"]["dt_start_s"] > 1.5 * qa0["density_scaling"]["settling"]["dt_start_s"]
+
+
+@pytest.mark.slow
+def test_reduced_config_packing_meets_the_acceptance_criteria(reduced_packings):
     """config/ci.yaml's column (464 balls) against issue 4's relative criteria: height and
     mass within 2 % of the targets, aratio below its target, every layer's porosity within
     0.025 of the column's, mean overlap below 0.5 % of the mean radius (under a minute).
@@ -301,11 +353,9 @@ def test_reduced_config_packing_meets_the_acceptance_criteria():
     0.0201 from the column's on an AMD EPYC guest (below 0.02 on the Intel one; the two
     CPUs' packings differ at the last bits and then diverge): the sampling noise of layers
     this small."""
-    from soilimpact.stages.config import si
-    from soilimpact.stages.packing import make_column
     cfg = load_config(REPO / "config" / "ci.yaml")
     col = cfg["column"]
-    _, qa = make_column(si(cfg))
+    qa = reduced_packings["seed1"][0]
     mass = col["bulk_density_kg_m3"] * math.pi * (col["radius_mm"] * 1e-3) ** 2 \
         * col["length_mm"] * 1e-3
     assert qa["n_balls"] == col["n_balls"]

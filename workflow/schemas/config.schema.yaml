@@ -21,6 +21,7 @@ $defs:
   nonnegative_number: {type: number, minimum: 0}
   porosity: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
   positive_integer: {type: integer, minimum: 1}
+  packing_scaling: {enum: [none, rotational]}
 
 properties:
   outdir:
@@ -208,7 +209,8 @@ properties:
     description: Protocol steps 2 and 3, gravity settling and release (paper §3.1; docs/study.md §3).
     type: object
     additionalProperties: false
-    required: [gravity_m_s2, local_damping, aratio_target, max_steps, rest_steps, rest_velocity_m_s]
+    required: [gravity_m_s2, local_damping, aratio_target, max_steps, rest_steps, rest_velocity_m_s,
+               density_scaling]
     properties:
       gravity_m_s2:
         description: Gravitational acceleration during settling in m/s^2 (9.81); > 0.
@@ -231,6 +233,16 @@ properties:
       rest_velocity_m_s:
         description: Protocol step 3, the rest ends once no ball moves faster than this, m/s (not in the paper); > 0.
         $ref: "#/$defs/positive_number"
+      density_scaling:
+        description: Density scaling of the packing's quasi-static stages, stage by stage (layers - the layers' compaction, pre_settling, settling, rest) - "none", or "rotational" (each free ball's moment of inertia raised so that its rotational critical step equals its translational one; the masses, so gravity's pull, stay physical; dem.integrate.rotational_scaling). The column is handed over with the spheres' own inertia. docs/density_scaling.md.
+        type: object
+        additionalProperties: false
+        required: [layers, pre_settling, settling, rest]
+        properties:
+          layers: {$ref: "#/$defs/packing_scaling"}
+          pre_settling: {$ref: "#/$defs/packing_scaling"}
+          settling: {$ref: "#/$defs/packing_scaling"}
+          rest: {$ref: "#/$defs/packing_scaling"}
 
   impact:
     description: Protocol step 4, the impact (paper §3.2, Table 2; docs/study.md §3).
@@ -337,8 +349,8 @@ properties:
         minimum: 0
         exclusiveMaximum: 1
       density_scaling:
-        description: PFC density scaling in the tests (quasi-static, no gravity) - inertial masses and moments of inertia raised so that no ball's critical step is below the median ball's; the test's answer is checked by the rate check. true or false.
-        type: boolean
+        description: Density scaling in the tests (quasi-static, no gravity; the test's answer is checked by the rate check) - "none"; "full", PFC's (inertial masses and moments of inertia raised so that no ball's critical step is below the median ball's, dem.integrate.density_scaling); or "rotational" (moments of inertia only, each ball's rotational step its translational one, dem.integrate.rotational_scaling). docs/density_scaling.md.
+        enum: [none, rotational, full]
       servo_gain:
         description: PFC servo factor alpha of the confining wall, in (0, 1].
         type: number

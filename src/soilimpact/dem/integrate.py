@@ -15,6 +15,7 @@ from numba import njit
 
 from .contact import ball_ball_stiffness, ball_wall_stiffness, dashpot_coefficients
 from .forces import ERR_NONFINITE
+from .state import sphere_inertia
 
 
 @njit(cache=True, inline="always")
@@ -223,6 +224,44 @@ def density_scaling(model, params, quantile=0.5):
     m.mass_kg = m.mass_kg * fm
     m.inertia_kg_m2 = m.inertia_kg_m2 * fi
     return fm, fi
+
+
+def rotational_scaling(model, params, on=True):
+    """Density scaling of the rotation only, for a quasi-static stage under gravity: each
+    free ball's moment of inertia is raised (never lowered) so that its rotational critical
+    step sqrt(I / k_rot) equals its translational one sqrt(m / k) (``ball_critical_steps``),
+    which removes the rotational bound of ks = 100 kn from the automatic step. The masses
+    are left physical, so gravity pulls each ball with its own weight and the translation
+    is the unscaled one; only the spins are slower (why the full ``density_scaling`` cannot
+    run under gravity, and this can).
+
+    Both sums of ``ball_critical_steps`` run over the same contacts, each with the same
+    ks / kn and lever arm r, so the factor m r^2 ks fs / (I (kn fn + ks fs)) does not depend
+    on which contacts a ball has (2.46 for ks = 100 kn, 1.02 for ks = kn, at the study's
+    dashpot ratios): it is set once for a stage, and contacts may come and go.
+
+    Sets model.inertia_kg_m2 of every free ball to sphere_inertia(m, r) times its factor
+    (on) or to sphere_inertia(m, r) itself (off), whatever it was before, so that applying
+    it twice, or after a checkpoint of a scaled stage, gives the same bits. Pebbles (their
+    clump's inertia) are not touched. Returns the factors (1 for fixed balls, pebbles, and
+    when off)."""
+    m, p = model, params
+    fn_ = 1.0 / (math.sqrt(1.0 + p.dp_nratio ** 2) - p.dp_nratio) ** 2
+    fs_ = 1.0 / (math.sqrt(1.0 + p.dp_sratio ** 2) - p.dp_sratio) ** 2
+    spheres = m.body < 0
+    free = spheres & (m.fixed == 0)
+    physical = sphere_inertia(m.mass_kg, m.radius_m)
+    factor = np.ones(m.n_balls)
+    if on:
+        for i in np.flatnonzero(free):
+            kn, ks = ball_wall_stiffness(m.radius_m[i], p.emod_Pa, p.ks_over_kn,
+                                         p.kn_const_N_m, p.ks_const_N_m)
+            factor[i] = max(1.0, m.mass_kg[i] * m.radius_m[i] ** 2 * ks * fs_
+                            / (physical[i] * (kn * fn_ + ks * fs_)))
+    inertia = m.inertia_kg_m2.copy()
+    inertia[spheres] = physical[spheres] * factor[spheres]
+    m.inertia_kg_m2 = inertia
+    return factor
 
 
 @njit(cache=True)

@@ -36,6 +36,12 @@ def _zeros(*shape, dtype=np.float64):
     return field(default_factory=lambda: np.zeros(shape, dtype))
 
 
+def sphere_inertia(mass_kg, radius_m):
+    """Moment of inertia of a solid sphere, 2/5 m r^2 (kg m^2): every free ball's, unless a
+    stage scales it (``integrate.rotational_scaling``)."""
+    return 0.4 * mass_kg * radius_m ** 2
+
+
 @dataclass
 class Model:
     # balls (N)
@@ -112,7 +118,7 @@ class Model:
             mass_kg = density_kg_m3 * 4.0 / 3.0 * np.pi * radius_m ** 3
         mass_kg = np.broadcast_to(np.asarray(mass_kg, np.float64), (n,)).copy()
         start = self.n_balls
-        self._append_balls(pos_m, radius_m, mass_kg, 0.4 * mass_kg * radius_m ** 2,
+        self._append_balls(pos_m, radius_m, mass_kg, sphere_inertia(mass_kg, radius_m),
                            np.full(n, -1, np.int64), _f(n, 3),
                            np.zeros(n, np.uint8) if fixed is None else np.asarray(fixed, np.uint8))
         return np.arange(start, start + n)

@@ -29,11 +29,14 @@ eps = (H0 - H)/H0 with H the platen height above the floor, H0 at the start of s
 
 Quasi-static. Local damping (``local_damping``, as in PFC's lab tests) and the strain
 rate keep the inertial number I = eps_dot d sqrt(rho_s / p) small; it is reported. With
-``density_scaling`` (PFC's ``model mechanical timestep scale``) the balls' inertial masses
-and moments of inertia are raised so that no ball's critical step is below the median
-ball's (``dem.integrate.density_scaling``): the step is set by the bulk of the grains, not
-by the smallest and by the rotational bound of ks = 100 kn, about twice as long at paper
-scale. rho_s in I is then the scaled density; the rate check tests the scaled dynamics.
+``density_scaling: full`` (PFC's ``model mechanical timestep scale``) the balls' inertial
+masses and moments of inertia are raised so that no ball's critical step is below the
+median ball's (``dem.integrate.density_scaling``): the step is set by the bulk of the
+grains, not by the smallest and by the rotational bound of ks = 100 kn, about twice as long
+at paper scale. rho_s in I is then the scaled density; the rate check tests the scaled
+dynamics. ``rotational`` raises the moments of inertia only
+(``dem.integrate.rotational_scaling``: each ball's rotational step its translational one),
+the masses left physical.
 
 Fit: ``soilimpact.analysis.fits`` (``fit_duncan_chang``, ``calibrate``): least squares of
 eps/q on eps; a test whose deviator never rises above zero, or whose fit gives a <= 0 or
@@ -56,7 +59,7 @@ from soilimpact.analysis import measure
 from soilimpact.analysis.fits import calibrate
 from soilimpact.dem import Simulation
 from soilimpact.dem.contact import ball_wall_stiffness
-from soilimpact.dem.integrate import density_scaling
+from soilimpact.dem.integrate import density_scaling, rotational_scaling
 from soilimpact.dem.io import load_state
 from soilimpact.stages.atomic import atomic_write
 from soilimpact.stages.config import si
@@ -117,10 +120,18 @@ def compression_test(column_path, sigma3_Pa, cal, dem_si, progress_s=None, speed
     params = sim0.params
     mass_kg = m.mass_kg.copy()                 # the grains' own masses (density scaling)
     scaling = None
-    if cal["density_scaling"]:
+    mode = cal["density_scaling"]
+    if mode == "rotational":
+        fi = rotational_scaling(m, params)
+        grains = (m.body < 0) & (m.fixed == 0)
+        scaling = {"mode": mode, "mass_factor_mean": 1.0, "mass_factor_max": 1.0,
+                   "inertia_factor_mean": float(fi[grains].mean()),
+                   "inertia_factor_max": float(fi[grains].max()),
+                   "balls_scaled_fraction": float(np.mean(fi[grains] > 1.0))}
+    elif mode == "full":
         fm, fi = density_scaling(m, params, DENSITY_SCALING_QUANTILE)
         grains = (m.body < 0) & (m.fixed == 0)
-        scaling = {"quantile": DENSITY_SCALING_QUANTILE,
+        scaling = {"mode": mode, "quantile": DENSITY_SCALING_QUANTILE,
                    "mass_factor_mean": float(fm[grains].mean()),
                    "mass_factor_max": float(fm[grains].max()),
                    "inertia_factor_mean": float(fi[grains].mean()),

@@ -33,6 +33,7 @@ import numpy as np
 
 from soilimpact import code_version
 from soilimpact.dem import ContactParams, Model, Simulation
+from soilimpact.dem.integrate import rotational_scaling
 from soilimpact.dem.io import save_state
 from soilimpact.stages.atomic import atomic_write
 from soilimpact.stages.checkpoint import Checkpointer
@@ -61,6 +62,8 @@ IMPORT_ROUNDING_OF_RADIUS = 1e-9   # below this, the text's rounding: not even a
 CHECKPOINT_FORMAT = "packing-checkpoint"   # the stage name in the packing's checkpoints
 #: the config sections the packing's trajectory depends on (its checkpoint's key)
 CHECKPOINT_KEYS = ("seed", "replicate", "column", "material", "dem", "settling")
+#: the packing's stages that settling.density_scaling chooses a scaling for
+SCALED_STAGES = ("layers", "pre_settling", "settling", "rest")
 
 
 def radius_range(n_balls, radius_m, length_m, porosity, ratio):
@@ -173,6 +176,34 @@ def porosity_profile(model, mould_r_m, z_edges):
     return np.array(out)
 
 
+def density_scaling_modes(settling):
+    """settling.density_scaling, stage by stage (SCALED_STAGES): "none" or "rotational";
+    a stage the config does not name is not scaled."""
+    given = settling.get("density_scaling") or {}
+    return {stage: given.get(stage, "none") for stage in SCALED_STAGES}
+
+
+def scale_rotation(sim, mode, record=None, stage=None):
+    """The moments of inertia of the next stage: the spheres' own ("none") or raised by
+    rotational density scaling ("rotational", ``dem.integrate.rotational_scaling``: the
+    masses, so the weights, stay physical). The automatic step is recomputed only when
+    the inertia changed: a stage resumed from its checkpoint keeps its saved step, and its
+    bits. ``record``: a dict that gets ``stage``'s mode, factor and step."""
+    m = sim.model
+    before = m.inertia_kg_m2
+    factor = rotational_scaling(m, sim.params, on=(mode == "rotational"))
+    if not np.array_equal(before, m.inertia_kg_m2):
+        sim.update_timestep()
+    if record is not None:
+        # the stage's first record stands (a resumed stage does not overwrite it)
+        free = (m.body < 0) & (m.fixed == 0)
+        record.setdefault(stage, {"mode": mode,
+                                  "inertia_factor": float(factor[free].max())
+                                  if free.any() else 1.0,
+                                  "dt_start_s": float(sim.dt_s)})
+    return factor
+
+
 def _settle(sim, target, max_steps, progress_s, label, check_every=500, must_reach=True,
             start_step=None, checkpoint=None):
     """Cycle until aratio < target; returns (aratio, max unbalanced force, steps).
@@ -258,6 +289,7 @@ def make_column(cfg_si, checkpoint_path=None):
     """
     t_wall = time.perf_counter()
     col, mat, dem, st = cfg_si["column"], cfg_si["material"], cfg_si["dem"], cfg_si["settling"]
+    scaling = density_scaling_modes(st)
     H, R, N = col["length_m"], col["radius_m"], int(col["n_balls"])
     mass_target = col["bulk_density_kg_m3"] * math.pi * R ** 2 * H
     params = ContactParams.from_config(mat)
@@ -292,6 +324,7 @@ def make_column(cfg_si, checkpoint_path=None):
         sim, prog, _ = resumed
         model = sim.model
         rng.bit_generator.state = prog["rng_state"]
+        prog.setdefault("density_scaling", {})    # a checkpoint of an older version
         log.info("resumed from checkpoint %s at step %d (stage %s)", checkpoint_path,
                  model.step, prog["stage"])
     else:
@@ -299,7 +332,7 @@ def make_column(cfg_si, checkpoint_path=None):
         model.add_plane((0, 0, 0), (0, 0, 1), fric=mat["wall_fric"])                # floor
         model.add_cylinder((0, 0, 0), (0, 0, 1), R, (-1.0, 10.0 * H), fric=mat["wall_fric"])
         prog = {"stage": "layers", "layers_done": 0, "layer_tops": [], "layer_log": [],
-                "z_base": 0.0}
+                "z_base": 0.0, "density_scaling": {}}
         if col["source"] == "file":
             table = read_packing_table(col["source_file"], R)
             radii_f = table[:, 3]
@@ -340,6 +373,7 @@ def make_column(cfg_si, checkpoint_path=None):
             # the new layer's balls were generated at random: put the whole column in
             # spatial order in memory (faster cycles; the same physics, see dem/ordering.py)
             sim.sort_balls()
+            scale_rotation(sim, scaling["layers"], prog["density_scaling"], "layers")
             v_grains = float(np.sum(4.0 / 3.0 * np.pi * r_k ** 3))
             approach = z_base + v_grains / ((1.0 - APPROACH_POROSITY) * math.pi * R ** 2)
             info = compact_layer(sim, platen, tops[k], max(approach, tops[k]),
@@ -364,6 +398,7 @@ def make_column(cfg_si, checkpoint_path=None):
     # which lets surface balls roll into stable pockets quickly, then with the study's
     # contact law until the target is met with it
     if prog["stage"] == "pre":
+        scale_rotation(sim, scaling["pre_settling"], prog["density_scaling"], "pre_settling")
         pre_ratio, _, pre_steps = _settle(sim, st["aratio_target"], st["max_steps"], progress,
                                           "pre-settling (generation contact)",
                                           check_every=settle_every, must_reach=False,
@@ -373,6 +408,8 @@ def make_column(cfg_si, checkpoint_path=None):
         sim.params = params
         sim.steps_per_contact = float(dem["steps_per_contact"])
         sim.update_timestep()
+        # the factor depends on the law (ks / kn): set for the study's
+        scale_rotation(sim, scaling["settling"], prog["density_scaling"], "settling")
         sim.max_overlap_fraction = dem["max_overlap_fraction"]
         save()
     ratio, fmax, settle_steps = _settle(sim, st["aratio_target"], st["max_steps"], progress,
@@ -431,6 +468,7 @@ def make_column(cfg_si, checkpoint_path=None):
     qa["n_bonds_fixed_pairs_dropped"] = int(both_fixed.sum())
     sim.rebuild()
     sim.gravity[:] = 0.0
+    scale_rotation(sim, scaling["rest"], prog["density_scaling"], "rest")
     # rest: with gravity gone the column gives back the strain energy of its own weight;
     # local damping (quasi-static stage) until no ball moves faster than the rest speed
     v_rest = st["rest_velocity_m_s"]
@@ -446,6 +484,10 @@ def make_column(cfg_si, checkpoint_path=None):
                     qa["max_speed_after_rest_m_s"], st["rest_steps"])
     model.vel_m_s[:] = 0.0             # the column is handed over at rest
     model.angvel_rad_s[:] = 0.0
+    # ... with the spheres' own moments of inertia (and the step that goes with them)
+    scale_rotation(sim, "none")
+    qa["density_scaling"] = {stage: prog["density_scaling"].get(stage, {"mode": "none"})
+                             for stage in SCALED_STAGES}
     qa["n_fixed"] = int(on_floor.sum())
     qa["n_bonds_after_rest"] = int(model.pair_bonded.sum())
     qa["steps"] = int(model.step)
