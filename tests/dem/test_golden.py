@@ -6,9 +6,19 @@ The packing (288 balls on a jittered lattice, a fixed ball, a three-pebble clump
 a cylinder and a disc impactor driven into the top) has every branch of the law: bonds
 (some break in tension and in shear), Coulomb slip, both dashpots in dp_mode 1, the
 deformability stiffness, gravity and local damping, contacts that open and close, wall
-candidates rebuilt as the disc moves. The file was written by the engine before the
-contact law was moved out of the fast kernels into contact.py, so the test proves that
-the move changed no bit. Regenerate it (only on purpose: a change of the physics) with
+candidates rebuilt as the disc moves. The first file was written by the engine before
+the contact law was moved out of the fast kernels into contact.py, so the test proved
+that the move changed no bit.
+
+The file holds the packing's state before the first cycle as well (``start__*``), and the
+run starts from it: building the packing calls numpy and BLAS (random numbers, the
+clump's inertia tensor, d.T @ d), whose last bits depend on the CPU (an AMD Zen 5 built a
+start that differed from an Intel one's at 1e-13, and the run then differed everywhere
+at that level), while the engine's kernels give the same bits for any code generation
+(numba's haswell, skylake-avx512 and znver5 targets: the same run). The file was
+rewritten that way by the kernels that reproduced the first file on the CPU that wrote it
+(a3b7bd9's; they have not changed since); ``test_the_packing_builds_to_the_stored_start`` checks the build against
+the stored start to rounding. Regenerate it (only on purpose: a change of the physics) with
 
     PYTHONPATH=src python tests/dem/test_golden.py
 
@@ -66,9 +76,23 @@ def golden_simulation(threads, rr_fric=0.0):
     return sim
 
 
-def golden_run(threads, reference, rr_fric=0.0):
-    """The packing after the cycles of CALLS: (state arrays by name, energies)."""
+def stored_start_simulation(threads, rr_fric=0.0):
+    """golden_simulation's packing, its arrays replaced by the golden file's start (the
+    same controls and walls; the kernels' data are redone from the arrays at the first
+    cycle)."""
     sim = golden_simulation(threads, rr_fric)
+    golden = np.load(GOLDEN)
+    m = sim.model
+    for name in m.array_fields():
+        setattr(m, name, golden[f"start__{name}"].copy())
+    m.time_s, m.step = float(golden["start_time_s"]), int(golden["start_step"])
+    return sim
+
+
+def golden_run(threads, reference, rr_fric=0.0, build=False):
+    """The packing after the cycles of CALLS: (state arrays by name, energies); from the
+    golden file's start, or as built here (build)."""
+    sim = (golden_simulation if build else stored_start_simulation)(threads, rr_fric)
     for n in CALLS:
         sim.cycle(n, reference=reference)
     m = sim.model
@@ -83,10 +107,14 @@ def golden_run(threads, reference, rr_fric=0.0):
 def write_golden(path=GOLDEN):
     """Write the golden file from the engine as it is now (reference loop's state; the
     reference's energies and the fast paths' energies)."""
-    state, e_ref, _ = golden_run(1, True)
-    _, e_fast, _ = golden_run(1, False)
+    start = golden_simulation(1).model
+    state, e_ref, _ = golden_run(1, True, build=True)
+    _, e_fast, _ = golden_run(1, False, build=True)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, energy_reference=e_ref, energy_fast=e_fast, **state)
+    np.savez_compressed(path, energy_reference=e_ref, energy_fast=e_fast,
+                        start_time_s=start.time_s, start_step=start.step,
+                        **{f"start__{k}": getattr(start, k) for k in start.array_fields()},
+                        **state)
 
 
 def _check(threads, reference):
@@ -112,6 +140,39 @@ def test_serial_fast_path_reproduces_the_golden_run():
 
 def test_threaded_fast_path_reproduces_the_golden_run():
     _check(2, False)
+
+
+def test_the_packing_builds_to_the_stored_start():
+    """The packing built here is the golden file's start, to the rounding of the CPU's
+    numpy and BLAS (bit for bit on the CPU that wrote the file)."""
+    golden = np.load(GOLDEN)
+    m = golden_simulation(1).model
+    for name in m.array_fields():
+        want = golden[f"start__{name}"]
+        got = getattr(m, name)
+        assert got.dtype == want.dtype and got.shape == want.shape, name
+        if np.issubdtype(want.dtype, np.floating):
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-18, err_msg=name)
+        else:
+            assert np.array_equal(got, want), name
+
+
+def test_a_run_from_the_start_as_built_equals_the_run_from_the_stored_start():
+    """Starting from the arrays (the file's way) changes no bit against running the
+    Simulation as it was built: the kernels' data are redone from the arrays alone."""
+    sim = golden_simulation(1)
+    m = sim.model
+    arrays = {k: getattr(m, k).copy() for k in m.array_fields()}
+    for n in CALLS:
+        sim.cycle(n)
+    again = golden_simulation(1)
+    for k, v in arrays.items():
+        setattr(again.model, k, v)
+    for n in CALLS:
+        again.cycle(n)
+    for name in STATE:
+        assert np.array_equal(getattr(sim.model, name), getattr(again.model, name)), name
+    assert np.array_equal(sim.energy, again.energy)
 
 
 def test_rolling_resistance_keeps_the_bits_on_every_path():
