@@ -164,3 +164,57 @@ def test_clump_on_a_floor_gets_a_finite_automatic_time_step(params, rho, emod):
     assert abs(m.bvel_m_s[b, 2]) < 1e-6
     sink = centre[2] - m.bpos_m[b, 2]
     assert sink == pytest.approx(mass * 9.81 / (3 * kn), rel=1e-2)
+
+
+def _spinning_slab_on_a_bed(params, rho, threads):
+    """A slab of 4 x 4 x 3 pebbles (the top ones never in reach of a ball) coming down
+    at 2 m/s, spinning, onto a bed of 36 balls on a floor: as the impactor of the study."""
+    rng = np.random.default_rng(5)
+    m = Model()
+    g = (np.arange(6) - 2.5) * 2.05e-3
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    bed = np.stack([X.ravel(), Y.ravel(), np.full(X.size, 1.0e-3)], axis=1)
+    m.add_balls(bed + rng.normal(0.0, 2e-5, bed.shape), np.full(len(bed), 1.0e-3),
+                density_kg_m3=rho)
+    m.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), fric=0.3)
+    h = (np.arange(4) - 1.5) * 1.8e-3
+    A, B, C = np.meshgrid(h, h, np.arange(3) * 1.8e-3, indexing="ij")
+    peb = np.stack([A.ravel(), B.ravel(), 3.3e-3 + C.ravel()], axis=1)
+    mass, centre, tensor, _ = mass_properties_voxel(peb, 1e-3, 2e-4, density_kg_m3=rho)
+    b = m.add_clump(peb, 1e-3, mass, centre, tensor)
+    m.bvel_m_s[b] = (0.05, 0.0, -2.0)
+    m.bangmom_kg_m2_s[b] = 40.0 * np.diag(tensor) * (0.3, -0.2, 1.0)
+    sim = Simulation(m, params(ks_over_kn=0.5, fric=0.3, dp_nratio=0.2, dp_sratio=0.1),
+                     gravity_m_s2=(0.0, 0.0, -9.81), dt_s=2e-7, skin_m=1e-4, threads=threads)
+    sim.place_pebbles()
+    sim.rebuild()
+    return sim
+
+
+def test_pebbles_out_of_reach_placed_late_keep_the_bits(params, rho):
+    """The fast kernels place a clump's pebbles out of reach of any contact only when they
+    could have moved half a skin, and all of them at a call's end: the serial and threaded
+    paths give the reference loop's bits (which places every pebble every cycle), through
+    rebuilds, while pebbles are out of reach and while the slab hits the bed."""
+    runs = []
+    for threads, reference in ((1, True), (1, False), (2, False)):
+        sim = _spinning_slab_on_a_bed(params, rho, threads)
+        out_of_reach = []
+        for n in (150, 400, 350, 600, 500):
+            sim.cycle(n, reference=reference)
+            if not reference:
+                out_of_reach.append(sim._k["pinact"].size)
+        m = sim.model
+        runs.append((sim, {k: getattr(m, k).copy() for k in
+                           ("pos_m", "vel_m_s", "angvel_rad_s", "force_N", "torque_N_m",
+                            "bpos_m", "bvel_m_s", "bquat", "bangmom_kg_m2_s",
+                            "pair_shear_N", "pair_fn_N")}, out_of_reach))
+    ref_sim, ref, _ = runs[0]
+    assert ref_sim.n_rebuilds > 3
+    assert np.abs(ref_sim.model.force_N[:36]).sum() > 0.0      # the slab met the bed
+    for sim, got, out_of_reach in runs[1:]:
+        # all 48 out of reach in flight (the rebuilds then come from the late placement),
+        # the top two layers once the slab is on the bed
+        assert max(out_of_reach) == 48 and min(out_of_reach) <= 32
+        for k, want in ref.items():
+            assert np.array_equal(got[k], want), k

@@ -33,7 +33,10 @@ SI units throughout (the model's fields, ``state.Model``, without the unit suffi
 - ``Scratch``: the fast kernels' per-rebuild data (engine.Simulation._prepare,
   contact_lists.py): wpoint_ref (m: the walls' points at the last wall rebuild), iptr,
   inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr, wc_idx,
-  wc_ball, bs, acc, lbuf, nwbuf, gbuf;
+  wc_ball, bs, acc, lbuf, nwbuf, gbuf; pact and pinact (the pebbles with a pair or a wall
+  candidate, and the others: serial.finish_step places only the first every cycle), pwork
+  (per clump, filled at a call's start: its position and orientation then, the largest
+  displacement and offset of its pebbles of pinact);
 - ``Window``: a parallel window's shared state (parallel.py): nt (ranges), s0, s1 (its
   cycles), n (the call's), every (rebalance_every), wstart (first cycle of the window),
   med_ser (ticks: the last serial window's median cycle), ctl, bounds, xg, xgptr, xerr,
@@ -55,7 +58,7 @@ Control = namedtuple("Control", ["gravity", "local_damping", "dt", "max_overlap_
 Scratch = namedtuple("Scratch", ["wpoint_ref", "iptr", "inv", "nseg", "alist", "ilist",
                                  "flist", "fgap", "bdisp", "nl", "bw_ptr", "bw_w", "wk",
                                  "wc_ptr", "wc_idx", "wc_ball", "bs", "acc", "lbuf", "nwbuf",
-                                 "gbuf"])
+                                 "gbuf", "pact", "pinact", "pwork"])
 Window = namedtuple("Window", ["nt", "s0", "s1", "n", "every", "wstart", "med_ser", "ctl",
                                "bounds", "xg", "xgptr", "xerr", "tres", "td2", "tcyc", "tstep",
                                "dnow", "xlist", "xbuf", "pe", "be", "wout"])

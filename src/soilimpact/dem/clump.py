@@ -143,21 +143,15 @@ def body_angvel(q, inertia, Lx, Ly, Lz):
 
 
 @njit(cache=True)
-def integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel, force,
-                     torque, body, offset, gravity, local_damping, dt, energy):
-    """Sum pebble forces onto each clump, advance the clump, then place its pebbles.
-
-    energy[E_GRAVITY] and energy[E_LOCAL] are accumulated (indices from energy.py).
-    """
-    nb = bmass.shape[0]
-    if nb == 0:
-        return
+def body_sums(pos, force, torque, body, bpos, idx, nb):
+    """Force and torque on each clump (about its centre) summed over the pebbles ``idx``,
+    in their (ascending) order: a pebble without contacts adds exact zeros, so leaving it
+    out of ``idx`` gives the same bits."""
     F = np.zeros((nb, 3))
     T = np.zeros((nb, 3))
-    for i in range(pos.shape[0]):          # serial sum in index order: deterministic
+    for k in range(idx.shape[0]):
+        i = idx[k]
         b = body[i]
-        if b < 0:
-            continue
         rx = pos[i, 0] - bpos[b, 0]
         ry = pos[i, 1] - bpos[b, 1]
         rz = pos[i, 2] - bpos[b, 2]
@@ -166,7 +160,16 @@ def integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angv
         T[b, 0] += ry * fz - rz * fy + torque[i, 0]
         T[b, 1] += rz * fx - rx * fz + torque[i, 1]
         T[b, 2] += rx * fy - ry * fx + torque[i, 2]
-    for b in range(nb):
+    return F, T
+
+
+@njit(cache=True)
+def advance_bodies(F, T, bpos, bvel, bquat, bangmom, bmass, binertia, gravity, local_damping,
+                   dt, energy):
+    """Advance each clump one step under the force F and torque T on it.
+
+    energy[E_GRAVITY] and energy[E_LOCAL] are accumulated (indices from energy.py)."""
+    for b in range(bmass.shape[0]):
         m = bmass[b]
         for k in range(3):
             f = F[b, k] + m * gravity[k]
@@ -192,21 +195,21 @@ def integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angv
         n0, n1, n2, n3 = quat_advance(q[0], q[1], q[2], q[3], wh[0], wh[1], wh[2], dt)
         set3(bquat, b, 0, n0, n1, n2)
         bquat[b, 3] = n3
-    place_pebbles(bpos, bvel, bquat, bangmom, binertia, pos, vel, angvel, body, offset)
 
 
 @njit(cache=True)
-def place_pebbles(bpos, bvel, bquat, bangmom, binertia, pos, vel, angvel, body, offset):
-    """Pebble position, velocity and spin from their clump's rigid motion."""
+def place_listed(bpos, bvel, bquat, bangmom, binertia, pos, vel, angvel, body, offset, idx):
+    """Position, velocity and spin of the pebbles ``idx`` from their clump's rigid motion
+    (a function of the clump's state alone: placing a pebble later gives the bits it
+    would have had)."""
     nb = bpos.shape[0]
     W = np.zeros((nb, 3))
     for b in range(nb):
         w = body_angvel(bquat[b], binertia[b], bangmom[b, 0], bangmom[b, 1], bangmom[b, 2])
         W[b, 0], W[b, 1], W[b, 2] = w[0], w[1], w[2]
-    for i in range(pos.shape[0]):
+    for k in range(idx.shape[0]):
+        i = idx[k]
         b = body[i]
-        if b < 0:
-            continue
         q = bquat[b]
         rx, ry, rz = quat_rotate(q[0], q[1], q[2], q[3], offset[i, 0], offset[i, 1], offset[i, 2])
         set3(pos, i, 0, bpos[b, 0] + rx, bpos[b, 1] + ry, bpos[b, 2] + rz)
@@ -214,6 +217,29 @@ def place_pebbles(bpos, bvel, bquat, bangmom, binertia, pos, vel, angvel, body, 
         vel[i, 1] = bvel[b, 1] + W[b, 2] * rx - W[b, 0] * rz
         vel[i, 2] = bvel[b, 2] + W[b, 0] * ry - W[b, 1] * rx
         angvel[i, 0], angvel[i, 1], angvel[i, 2] = W[b, 0], W[b, 1], W[b, 2]
+
+
+@njit(cache=True)
+def integrate_bodies(bpos, bvel, bquat, bangmom, bmass, binertia, pos, vel, angvel, force,
+                     torque, body, offset, gravity, local_damping, dt, energy):
+    """Sum pebble forces onto each clump, advance the clump, then place its pebbles (all
+    of them: the reference loop; the fast kernels sum and place the pebbles within reach
+    of a contact, serial.finish_step)."""
+    nb = bmass.shape[0]
+    if nb == 0:
+        return
+    idx = np.flatnonzero(body >= 0)        # serial sum in index order: deterministic
+    F, T = body_sums(pos, force, torque, body, bpos, idx, nb)
+    advance_bodies(F, T, bpos, bvel, bquat, bangmom, bmass, binertia, gravity, local_damping,
+                   dt, energy)
+    place_listed(bpos, bvel, bquat, bangmom, binertia, pos, vel, angvel, body, offset, idx)
+
+
+@njit(cache=True)
+def place_pebbles(bpos, bvel, bquat, bangmom, binertia, pos, vel, angvel, body, offset):
+    """Pebble position, velocity and spin from their clump's rigid motion (every pebble)."""
+    place_listed(bpos, bvel, bquat, bangmom, binertia, pos, vel, angvel, body, offset,
+                 np.flatnonzero(body >= 0))
 
 
 @njit(cache=True)

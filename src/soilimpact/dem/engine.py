@@ -329,6 +329,16 @@ class Simulation:
             far = np.ones(m.wshear_N.shape[:2], bool)
             far[wc_ball, bw_w] = False
             m.wrmom_N_m[far] = 0.0
+        # the pebbles a contact can reach (a pair or a wall candidate) and the others, which
+        # the fast kernels place only when they could have moved half a skin (finish_step)
+        peb = m.body >= 0
+        reach = np.zeros(m.n_balls, bool)
+        reach[m.pair_i] = True
+        reach[m.pair_j] = True
+        reach[wc_ball] = True
+        k.update(pact=np.flatnonzero(peb & reach).astype(np.int64),
+                 pinact=np.flatnonzero(peb & ~reach).astype(np.int64),
+                 pwork=np.zeros((m.n_bodies, 9)))
         # the kernels' bundle of these arrays (bundles.Scratch), filled in place by them
         k["scratch"] = Scratch(**{f: k[f] for f in Scratch._fields})
         self.n_wall_rebuilds += 1

@@ -22,11 +22,19 @@ import numpy as np
 from numba import njit, prange
 
 from .bundles import Window
-from .contact_lists import BALL_BLOCK, block_displacements, classify, pack_balls, unpack_balls
+from .contact_lists import BALL_BLOCK, block_displacements, classify, pack_balls
 from .forces import ERR_OVERLAP
 from .intrinsics import atomic_add, atomic_cas, atomic_load, atomic_store, cpu_relax, cycle_counter
 from .rolling import fast_rolling
-from .serial import NEED_NONE, close_call, contacts_dashpot_power, finish_step, serial_cycle
+from .serial import (
+    NEED_NONE,
+    close_call,
+    contacts_dashpot_power,
+    finish_step,
+    pebble_start,
+    serial_cycle,
+    unpack_state,
+)
 from .sweep import NX, cross_group, range_step
 
 # Threads on a shared machine: a cycle in parallel lasts as long as its slowest range,
@@ -396,7 +404,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, 
     pair_i = pairs.i
     pair_j = pairs.j
     (wpoint_ref, iptr, _inv, _nseg, _alist, _ilist, _flist, _fgap, bdisp, nl, bw_ptr, _bw_w, _wk,
-     wc_ptr, wc_idx, _wc_ball, bs, _acc, lbuf, nwbuf, gbuf) = sc
+     wc_ptr, wc_idx, _wc_ball, bs, _acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork) = sc
     dt = control.dt
     nb = pos.shape[0]
     nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK
@@ -411,6 +419,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, 
     pe = np.zeros((nbb, 4))
     be = np.zeros((nbb, 7))
     pack_balls(pos, vel, angvel, balls.radius, balls.mass, sc.inv, balls.fixed, balls.body, bs)
+    pebble_start(balls, clumps, sc)
     wout = np.zeros((sc.bw_w.shape[0], 4))
     # the largest squared displacement since the rebuild, at the start of each cycle
     # (finish_cycle writes it before it opens the next one)
@@ -467,7 +476,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, 
                 sched[SCHED_PAR + c] += ctl[st + c]
             sched[SCHED_PAR + 4] += nt * ctl[st]
             if ctl[C_ECODE] != 0:
-                unpack_balls(bs, pos, vel, angvel)
+                unpack_state(bs, balls, clumps)
                 return ctl[C_DONE], NEED_NONE
             need = ctl[C_NEED]
             done = ctl[C_DONE]
@@ -479,7 +488,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, 
                                         clumps, walls, pairs, sc, law, control, energy, err)
             dnow[0] = d2
             if not ok:
-                unpack_balls(bs, pos, vel, angvel)
+                unpack_state(bs, balls, clumps)
                 return s, NEED_NONE
             tstep[(s - wstart) % tstep.shape[0]] = cycle_counter() - c_start
             sched[SCHED_SER] += 1
@@ -542,5 +551,5 @@ def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, 
     sched[6] = probe
     if done > 0:
         close_call(energy, pairs, balls, walls, sc, law, wout, dt)
-    unpack_balls(bs, pos, vel, angvel)
+    unpack_state(bs, balls, clumps)
     return done, need

@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .clump import integrate_bodies
+from .clump import advance_bodies, body_sums, place_listed, place_pebbles
 from .contact import ball_ball_stiffness
 from .contact_lists import (
     BALL_BLOCK,
@@ -64,6 +64,77 @@ NEED_WALLS = 2          # some wall moved more than skin/2: wall candidates only
 
 
 @njit(cache=True)
+def _place_rows(balls, clumps, sc, idx, d2max):
+    """Place the pebbles idx (model arrays and packed rows) and take their displacements
+    since the rebuild into bdisp and d2max (returned)."""
+    pos, vel, angvel, pos_ref, bs, bdisp = balls.pos, balls.vel, balls.angvel, balls.pos_ref, \
+        sc.bs, sc.bdisp
+    place_listed(clumps.bpos, clumps.bvel, clumps.bquat, clumps.bangmom, clumps.binertia, pos,
+                 vel, angvel, balls.body, balls.offset, idx)
+    for q in range(idx.shape[0]):
+        i = idx[q]
+        for k in range(3):
+            bs[i, BS_X + k] = pos[i, k]
+            bs[i, BS_V + k] = vel[i, k]
+            bs[i, BS_W + k] = angvel[i, k]
+        d2 = displacement2(pos, pos_ref, i)
+        d2max = max(d2max, d2)
+        blk = i // BALL_BLOCK              # (the sweep left the pebbles out)
+        bdisp[blk] = max(bdisp[blk], math.sqrt(d2))
+    return d2max
+
+
+@njit(cache=True)
+def pebble_start(balls, clumps, sc):
+    """At a call's start, per clump (sc.pwork): its position and orientation, and the
+    largest displacement since the rebuild and the largest offset of its pebbles out of
+    reach (sc.pinact), whose positions are exact now."""
+    pwork = sc.pwork
+    pwork[:] = 0.0
+    for b in range(clumps.bmass.shape[0]):
+        for k in range(3):
+            pwork[b, k] = clumps.bpos[b, k]
+        for k in range(4):
+            pwork[b, 3 + k] = clumps.bquat[b, k]
+    for q in range(sc.pinact.shape[0]):
+        i = sc.pinact[q]
+        b = balls.body[i]
+        pwork[b, 7] = max(pwork[b, 7], math.sqrt(displacement2(balls.pos, balls.pos_ref, i)))
+        o = balls.offset
+        pwork[b, 8] = max(pwork[b, 8], math.sqrt(o[i, 0] ** 2 + o[i, 1] ** 2 + o[i, 2] ** 2))
+
+
+@njit(cache=True)
+def _pebbles_stay_near(clumps, pwork, half_skin2):
+    """True while no pebble out of reach can have moved half a skin since the rebuild: its
+    displacement at the call's start, plus its clump's translation since, plus 2 |dq| times
+    its offset (a unit quaternion's change dq turns a vector of length r by at most
+    2 |dq| r), with a margin for the placements' rounding."""
+    for b in range(clumps.bmass.shape[0]):
+        dc = 0.0
+        for k in range(3):
+            dc += (clumps.bpos[b, k] - pwork[b, k]) ** 2
+        dq = 0.0
+        for k in range(4):
+            dq += (clumps.bquat[b, k] - pwork[b, 3 + k]) ** 2
+        bound = (pwork[b, 7] + math.sqrt(dc) + 2.0 * math.sqrt(dq) * pwork[b, 8]) \
+            * (1.0 + 1e-9) + 1e-12
+        if bound * bound >= half_skin2:
+            return False
+    return True
+
+
+@njit(cache=True)
+def unpack_state(bs, balls, clumps):
+    """A call's end: the packed rows back into the model arrays, and every pebble placed
+    from its clump (those out of reach were not, during the call)."""
+    unpack_balls(bs, balls.pos, balls.vel, balls.angvel)
+    if clumps.bmass.shape[0] > 0:
+        place_pebbles(clumps.bpos, clumps.bvel, clumps.bquat, clumps.bangmom, clumps.binertia,
+                      balls.pos, balls.vel, balls.angvel, balls.body, balls.offset)
+
+
+@njit(cache=True)
 def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, control):
     """Energies over blocks in block order, the walls' forces and motion,
     the clumps. Returns (NEED_* for the cycle, the largest squared displacement of a ball
@@ -79,7 +150,7 @@ def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, co
     (wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear,
      wrmom) = walls
     (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
-     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf) = sc
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork) = sc
     gravity, _local_damping, dt, mof, half_skin2 = control
     pd = 0.0
     ps = 0.0
@@ -114,20 +185,20 @@ def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, co
             sy -= wout[c, 1]
             sz -= wout[c, 2]
         set3(wforce, w, 0, sx, sy, sz)
-    if clumps.bmass.shape[0] > 0:
-        integrate_bodies(clumps.bpos, clumps.bvel, clumps.bquat, clumps.bangmom, clumps.bmass,
-                         clumps.binertia, pos, vel, angvel, balls.force, balls.torque, body,
-                         balls.offset, gravity, control.local_damping, dt, energy)
-        for i in range(pos.shape[0]):
-            if body[i] >= 0:
-                for k in range(3):
-                    bs[i, BS_X + k] = pos[i, k]
-                    bs[i, BS_V + k] = vel[i, k]
-                    bs[i, BS_W + k] = angvel[i, k]
-                d2 = displacement2(pos, pos_ref, i)
-                d2max = max(d2max, d2)
-                blk = i // BALL_BLOCK              # (the sweep left the pebbles out)
-                bdisp[blk] = max(bdisp[blk], math.sqrt(d2))
+    nbody = clumps.bmass.shape[0]
+    if nbody > 0:
+        # the pebbles within reach of a contact (sc.pact) give the clumps their forces (the
+        # others add exact zeros) and are placed every cycle; the others only once they
+        # could have moved half a skin since the rebuild (then all are, and the rebuild is
+        # decided on exact displacements as before); every pebble at the call's end
+        # (unpack_state): the same bits as placing all of them every cycle
+        F, T = body_sums(pos, balls.force, balls.torque, body, clumps.bpos, sc.pact, nbody)
+        advance_bodies(F, T, clumps.bpos, clumps.bvel, clumps.bquat, clumps.bangmom,
+                       clumps.bmass, clumps.binertia, gravity, control.local_damping, dt,
+                       energy)
+        d2max = _place_rows(balls, clumps, sc, sc.pact, d2max)
+        if sc.pinact.shape[0] > 0 and not _pebbles_stay_near(clumps, sc.pwork, half_skin2):
+            d2max = _place_rows(balls, clumps, sc, sc.pinact, d2max)
     integrate_walls(wpoint, walls.vel, wmass, wactive, wforce, gravity, dt, energy)
     if d2max > half_skin2:
         return NEED_REBUILD, d2max
@@ -177,7 +248,7 @@ def contacts_dashpot_power(pairs, sc, law, wout, walls, with_walls, dt):
     (Scratch), law, walls."""
     pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pair_rmom = pairs
     (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
-     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf) = sc
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork) = sc
     (wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear,
      wrmom) = walls
     total = 0.0
@@ -255,7 +326,7 @@ def advance_serial(n, balls, clumps, walls, pairs, sc, law, control, energy, err
     (pos, vel, angvel, force, torque, fmag, _radius, _mass, inertia, _fixed, _body, offset,
      pos_ref) = balls
     (wpoint_ref, _iptr, _inv, _nseg, _alist, _ilist, _flist, _fgap, bdisp, nl, bw_ptr, _bw_w, _wk,
-     wc_ptr, wc_idx, _wc_ball, bs, _acc, lbuf, nwbuf, gbuf) = sc
+     wc_ptr, wc_idx, _wc_ball, bs, _acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork) = sc
     dt = control.dt
     nb = pos.shape[0]
     nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK
@@ -263,6 +334,7 @@ def advance_serial(n, balls, clumps, walls, pairs, sc, law, control, energy, err
     pe = np.zeros((nbb, 4))
     be = np.zeros((nbb, 7))
     pack_balls(pos, vel, angvel, balls.radius, balls.mass, sc.inv, balls.fixed, balls.body, bs)
+    pebble_start(balls, clumps, sc)
     xlist = np.zeros(0, np.int64)
     xbuf = np.zeros((0, NX))
     wout = np.zeros((sc.bw_w.shape[0], 4))
@@ -279,12 +351,12 @@ def advance_serial(n, balls, clumps, walls, pairs, sc, law, control, energy, err
         ok, need, d2now = serial_cycle(s == n - 1, d2now, xlist, xbuf, pe, be, wout, balls,
                                        clumps, walls, pairs, sc, law, control, energy, err)
         if not ok:
-            unpack_balls(bs, pos, vel, angvel)
+            unpack_state(bs, balls, clumps)
             return s, NEED_NONE
         done = s + 1
         if need != NEED_NONE:
             break
     if done > 0:
         close_call(energy, pairs, balls, walls, sc, law, wout, dt)   # ... and closes them
-    unpack_balls(bs, pos, vel, angvel)
+    unpack_state(bs, balls, clumps)
     return done, need
