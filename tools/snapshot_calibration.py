@@ -16,6 +16,8 @@ import shutil
 import sys
 from pathlib import Path
 
+import pandas as pd
+
 from soilimpact.stages.rulelog import log_span
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results")
@@ -36,8 +38,17 @@ for rel in ("best.json", "history.csv", "convergence.png", "landscape.png", "ver
 best = json.loads((cal / "best.json").read_text())
 
 
-spans = [s for s in map(log_span, sorted((out / "logs" / "calibrate_material").rglob("*.log")))
-         if s is not None]
+# the calibration's own jobs: its rounds, its evaluations and the runs its history names
+# (the screening's and the confirmation's runs share the folder)
+logs = out / "logs" / "calibrate_material"
+mine = sorted(logs.glob("round*.log")) + sorted((logs / "evals").glob("*.log"))
+history = pd.read_csv(cal / "history.csv")
+for pk, ik in zip(history["packing_id"], history["impact_id"]):
+    if isinstance(pk, str):
+        mine += [logs / "runs" / pk / "packing.log"]
+    if isinstance(pk, str) and isinstance(ik, str):
+        mine += sorted((logs / "runs" / pk / ik).glob("v*.log"))
+spans = [s for s in map(log_span, dict.fromkeys(p for p in mine if p.is_file())) if s is not None]
 jobs_min = sum((b - a).total_seconds() for a, b in spans) / 60
 wall_min = ((max(b for _, b in spans) - min(a for a, _ in spans)).total_seconds() / 60
             if spans else float("nan"))
