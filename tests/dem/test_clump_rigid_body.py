@@ -212,7 +212,7 @@ def test_pebbles_out_of_reach_placed_late_keep_the_bits(params, rho):
     ref_sim, ref, _ = runs[0]
     assert ref_sim.n_rebuilds > 3
     assert np.abs(ref_sim.model.force_N[:36]).sum() > 0.0      # the slab met the bed
-    for sim, got, out_of_reach in runs[1:]:
+    for _sim, got, out_of_reach in runs[1:]:
         # all 48 out of reach in flight (the rebuilds then come from the late placement),
         # the top two layers once the slab is on the bed
         assert max(out_of_reach) == 48 and min(out_of_reach) <= 32
