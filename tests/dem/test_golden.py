@@ -17,8 +17,8 @@ start that differed from an Intel one's at 1e-13, and the run then differed ever
 at that level), while the engine's kernels give the same bits for any code generation
 (numba's haswell, skylake-avx512 and znver5 targets: the same run). The file was
 rewritten that way by the kernels that reproduced the first file on the CPU that wrote it
-(a3b7bd9's; they have not changed since); ``test_the_packing_builds_to_the_stored_start`` checks the build against
-the stored start to rounding. Regenerate it (only on purpose: a change of the physics) with
+(a3b7bd9's); ``test_the_packing_builds_to_the_stored_start`` checks the build against the
+stored start to rounding. Regenerate it (only on purpose: a change of the physics) with
 
     PYTHONPATH=src python tests/dem/test_golden.py
 
