@@ -12,10 +12,10 @@ that the move changed no bit.
 
 The file holds the packing's state before the first cycle as well (``start__*``), and the
 run starts from it: building the packing calls numpy and BLAS (random numbers, the
-clump's inertia tensor, d.T @ d), whose last bits depend on the CPU (an AMD Zen 5 built a
-start that differed from an Intel one's at 1e-13, and the run then differed everywhere
-at that level), while the engine's kernels give the same bits for any code generation
-(numba's haswell, skylake-avx512 and znver5 targets: the same run). The file was
+clump's inertia tensor, d.T @ d), whose last bits may depend on the CPU: on an AMD Zen 5
+the run differed from the first file everywhere at 1e-13 relative, while the engine's
+kernels gave the same bits for every code generation (numba's haswell, skylake-avx512 and
+znver5 targets), so the difference came from the build. The file was
 rewritten that way by the kernels that reproduced the first file on the CPU that wrote it
 (a3b7bd9's); ``test_the_packing_builds_to_the_stored_start`` checks the build against the
 stored start to rounding. Regenerate it (only on purpose: a change of the physics) with
