@@ -79,7 +79,7 @@ settling:                       # protocol step 2 (docs/study.md §3)
   rest_steps: 20000             # REDUCED (50000); step 3: rest after bonding and mould removal, at most
   rest_velocity_m_s: 5.0e-5       # step 3: the rest ends once no ball is faster than this
   density_scaling:              # per stage: none | rotational (spins slowed, weights physical: docs/density_scaling.md)
-    {layers: none, pre_settling: none, settling: none, rest: none}
+    {layers: none, pre_settling: none, settling: rotational, rest: rotational} # rotational: same column within the seed spread, 0.81x the settling cycles at paper scale
 
 impact:                         # protocol step 4 (docs/study.md §3)
   impactor_shape: clump         # clump (paper) | flat (exact rigid disc face)
@@ -89,6 +89,7 @@ impact:                         # protocol step 4 (docs/study.md §3)
   impactor_n_pebbles: 600       # REDUCED (paper §3.1: 4319); target, nearest lattice used
   drop_gap_mm: 50.0             # paper §3.2: 5 cm above the column top
   free_flight_skip: true        # advance the free flight analytically to 1 mm above contact
+  rebuild_clearance_mm: 1.0     # a grain in flight rebuilds the neighbour list after half its clearance (up to this), not half the skin
   max_time_s: auto              # safety cap after first contact: auto = 6 L0/v0 + 50 transit times; a number = explicit cap (truncated run)
   rest_velocity_m_s: 0.005      # main cluster "at rest": its fastest free ball slower than this
   post_zero_transit_times: 20.0 # after zero velocity: at most max(this x elastic transit time, ...

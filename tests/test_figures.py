@@ -425,6 +425,7 @@ def test_outputs_of_a_real_short_impact(tmp_path):
     tiny_impact = {"impactor_shape": "clump", "impactor_radius_mm": 8.0,
                    "impactor_thickness_mm": 4.0, "impactor_mass_kg": 0.003,
                    "impactor_n_pebbles": 100, "drop_gap_mm": 50.0, "free_flight_skip": True,
+                   "rebuild_clearance_mm": 1.0,
                    "max_time_s": 0.004, "rest_velocity_m_s": 0.005}
     lattice_column(tmp_path / "column.h5")
     out = tmp_path / "v1"

@@ -19,7 +19,8 @@ from synthetic_column import DEM, MATERIAL, lattice_column
 TINY_IMPACT = {  # a small tamper for the tiny column (radius 5 mm, 8 layers of 1 mm balls)
     "impactor_shape": "clump", "impactor_radius_mm": 8.0, "impactor_thickness_mm": 4.0,
     "impactor_mass_kg": 0.003, "impactor_n_pebbles": 100, "drop_gap_mm": 50.0,
-    "free_flight_skip": True, "max_time_s": 0.004, "rest_velocity_m_s": 0.005,
+    "free_flight_skip": True, "rebuild_clearance_mm": 1.0, "max_time_s": 0.004,
+    "rest_velocity_m_s": 0.005,
 }
 
 METRIC_KEYS = [

@@ -235,8 +235,9 @@ def test_killed_packing_resumes_bit_identical(tmp_path, scaling):
     equals that of an uninterrupted run in every dataset, bit for bit; also with the
     stages' density scaling switching on and off from stage to stage (a resumed stage
     keeps its scaled inertia and its step)."""
-    modes = {"none": {}, "mixed": {"layers": "rotational", "pre_settling": "none",
-                                   "settling": "rotational", "rest": "none"}}[scaling]
+    modes = {"none": dict.fromkeys(("layers", "pre_settling", "settling", "rest"), "none"),
+             "mixed": {"layers": "rotational", "pre_settling": "none",
+                       "settling": "rotational", "rest": "none"}}[scaling]
     cfg = tiny_config(tmp_path)
     cfg["settling"]["density_scaling"].update(modes)
     cfg_file = tmp_path / "cfg.json"
@@ -299,9 +300,10 @@ def _settle_checkpointed(ckpt):
 
 @pytest.fixture(scope="module")
 def reduced_packings():
-    """config/ci.yaml's column (464 balls) as configured (no density scaling), the same with
-    rotational density scaling in the settling and the rest (the stages where ks = 100 kn
-    makes rotation bind the step), and as configured with the next seed; (qa, model) each."""
+    """config/ci.yaml's column (464 balls) without density scaling, the same with rotational
+    density scaling in the settling and the rest (the stages where ks = 100 kn makes
+    rotation bind the step; the configured default), and unscaled with the next seed;
+    (qa, model) each."""
     from soilimpact.stages.config import si
     from soilimpact.stages.packing import make_column
     runs = {}

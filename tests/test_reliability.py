@@ -27,7 +27,8 @@ TESTS = Path(__file__).resolve().parent
 TINY_IMPACT = {  # as tests/test_impact.py: v0 = 1 m/s ends at rest after a rebound
     "impactor_shape": "clump", "impactor_radius_mm": 8.0, "impactor_thickness_mm": 4.0,
     "impactor_mass_kg": 0.003, "impactor_n_pebbles": 100, "drop_gap_mm": 50.0,
-    "free_flight_skip": True, "max_time_s": 0.004, "rest_velocity_m_s": 0.005,
+    "free_flight_skip": True, "rebuild_clearance_mm": 1.0, "max_time_s": 0.004,
+    "rest_velocity_m_s": 0.005,
 }
 CK_DEM = dict(DEM, checkpoint_interval_steps=198)     # rounded up to 200 (5-cycle checks)
 SAMPLE = 5

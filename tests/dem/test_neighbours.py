@@ -16,7 +16,7 @@ import pytest
 
 from soilimpact.dem import Model, Simulation
 from soilimpact.dem.clump import mass_properties_voxel
-from soilimpact.dem.neighbours import build_pairs, carry_history
+from soilimpact.dem.neighbours import build_pairs, carry_history, displacement_weights
 
 
 def brute_force_pairs(pos, radius, body, fixed, skin):
@@ -227,3 +227,121 @@ def test_build_pairs_cost_is_linear_in_n():
         if max(alphas) < 0.5:
             break
     assert max(alphas) < 0.5, f"per-ball cost ratios {ratios}, exponents {alphas}"
+
+
+def _spray(rng, rho):
+    """A heap of 120 touching grains on a frictional floor and ~40 grains shot out of it at
+    2 - 6 m/s, some towards the floor and a small clump: grains in flight near and far
+    from everything, contacts with the floor, the clump and each other."""
+    m = Model()
+    g = (np.arange(5) + 0.5) * 2.02e-3
+    X, Y, Z = np.meshgrid(g, g, g[:5], indexing="ij")
+    heap = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)[:120]
+    m.add_balls(heap, rng.uniform(0.98e-3, 1.0e-3, 120), density_kg_m3=rho)
+    shot = rng.uniform(-6e-3, 16e-3, (90, 3))
+    shot[:, 2] = rng.uniform(2e-3, 18e-3, 90)
+    far = np.linalg.norm(shot[:, None, :] - np.vstack([heap, shot])[None], axis=2)
+    np.fill_diagonal(far[:, 120:], np.inf)
+    shot = shot[far.min(axis=1) > 2.3e-3]                # not overlapping anything
+    # and four low beside the heap, flying down onto the floor from a gap of 3.5 skins
+    # (1e-4 m): within the half clearance they may move before a rebuild
+    shot = np.vstack([shot, [[-3e-3, y, 1.05e-3] for y in (0.0, 3e-3, 6e-3, 9e-3)]])
+    n_shot = shot.shape[0]
+    r_shot = rng.uniform(0.6e-3, 1.0e-3, n_shot)
+    r_shot[-4:] = 0.7e-3
+    m.add_balls(shot, r_shot, density_kg_m3=rho)
+    d = rng.normal(size=(n_shot, 3))
+    d[-4:] = [0.0, 0.0, -1.0]
+    m.vel_m_s[120:] = d / np.linalg.norm(d, axis=1)[:, None] * rng.uniform(2, 6, (n_shot, 1))
+    m.angvel_rad_s[:] = rng.normal(size=(m.n_balls, 3)) * 100.0
+    peb = np.array([5e-3, 5e-3, 20e-3]) + rng.normal(scale=0.8e-3, size=(4, 3))
+    prad = np.full(4, 1.2e-3)
+    mass, c, tensor, _ = mass_properties_voxel(peb, prad, 0.3e-3, density_kg_m3=rho)
+    m.add_clump(peb, prad, mass, c, tensor)
+    m.add_plane(np.zeros(3), np.array([0.0, 0.0, 1.0]), fric=0.3)
+    return m, n_shot
+
+
+def test_displacement_weights_credit_half_the_clearance_of_grains_in_flight(params, rho, rng):
+    """w = 1 for every ball with a pair within the skin, every pebble and fixed ball; for
+    a grain in flight w = (skin / min(cap, clearance))^2 to rounding, the clearance being
+    its smallest gap to any other ball (brute force); all 1 with the credit off."""
+    m, _ = _spray(rng, rho)
+    m.fixed[5] = 1
+    skin, cap = 1e-4, 1e-3
+    pi, pj = build_pairs(m.pos_m, m.radius_m, m.body, m.fixed, skin)
+    w = displacement_weights(m.pos_m, m.radius_m, m.body, m.fixed, pi, pj, skin, cap)
+    gap = (np.linalg.norm(m.pos_m[:, None] - m.pos_m[None], axis=2)
+           - m.radius_m[:, None] - m.radius_m[None])
+    np.fill_diagonal(gap, np.inf)
+    clearance = gap.min(axis=1)
+    listed = np.zeros(m.n_balls, bool)
+    listed[pi] = listed[pj] = True
+    free = (m.body < 0) & (m.fixed == 0) & ~listed
+    assert np.all(w[~free] == 1.0)
+    assert np.all(clearance[free] >= skin) and (clearance[free] > cap).any()
+    assert (clearance[free] < cap).any()
+    expect = (skin / np.minimum(cap, clearance[free])) ** 2
+    np.testing.assert_allclose(w[free], expect, rtol=1e-8)
+    assert np.all(w[free] >= expect)                    # rounded towards an earlier rebuild
+    off = displacement_weights(m.pos_m, m.radius_m, m.body, m.fixed, pi, pj, skin, 0.0)
+    assert np.all(off == 1.0)
+    # the floor's candidates reach as far as a ball may move before the next rebuild
+    # (twice its allowance, from here) and the wall before its own (half a skin)
+    sim = Simulation(m, params(), skin_m=skin, rebuild_clearance_m=cap)
+    sim.cycle(1)
+    k = sim._k
+    gap_floor = m.pos_m[:, 2] - m.radius_m
+    allowance = 0.5 * skin / np.sqrt(k["dwt"])
+    must = np.flatnonzero(gap_floor < 2 * allowance + 0.5 * skin)
+    assert np.isin(must, k["wc_ball"]).all()
+    assert (gap_floor[must] > 2 * skin).any()           # beyond the plain reach, too
+
+
+@pytest.mark.parametrize("reference", [False, True])
+def test_grains_in_flight_rebuild_less_and_change_no_bit(params, rho, rng, reference):
+    """The spray at a fixed step, with the flight credit (rebuild_clearance_m) and without:
+    bit-identical trajectories, wall histories and forces (no contact missed: a late one
+    would change every bit after it), with far fewer rebuilds; the fast kernels and the
+    reference loop alike."""
+    m0, n_shot = _spray(rng, rho)
+    assert n_shot >= 25
+    p = params(fric=0.3, ks_over_kn=0.5, dp_nratio=0.2, dp_sratio=0.05)
+    runs = []
+    for cap in (0.0, 1e-3):
+        m = m0.copy()
+        sim = Simulation(m, p, gravity_m_s2=(0.0, 0.0, -9.81), dt_s=5e-8, skin_m=1e-4,
+                         rebuild_clearance_m=cap)
+        sim.place_pebbles()
+        for _ in range(30):
+            sim.cycle(200, reference=reference)
+        runs.append((m, sim))
+    (ma, sa), (mb, sb) = runs
+    for name in ("pos_m", "vel_m_s", "angvel_rad_s", "wshear_N", "wforce_N", "bpos_m",
+                 "bvel_m_s"):
+        assert np.array_equal(getattr(ma, name), getattr(mb, name)), name
+    moved = np.linalg.norm(ma.pos_m - m0.pos_m, axis=1)
+    assert moved[120:].max() > 10 * 1e-4                 # the flights cross many skins
+    low = slice(120 + n_shot - 4, 120 + n_shot)          # the four shot down at the floor
+    assert np.all(ma.vel_m_s[low, 2] > 0.0)              # ... bounced off it
+    assert sb.n_rebuilds < 0.6 * sa.n_rebuilds, (sa.n_rebuilds, sb.n_rebuilds)
+
+
+def test_the_flight_credit_is_saved_and_restored(params, rho, rng, tmp_path):
+    """A state file keeps rebuild_clearance_m: a run resumed from it continues bit for bit
+    (its rebuilds fall where they fell)."""
+    from soilimpact.dem.io import load_state, save_state
+    m, _ = _spray(rng, rho)
+    p = params(fric=0.3, ks_over_kn=0.5, dp_nratio=0.2, dp_sratio=0.05)
+    sim = Simulation(m, p, gravity_m_s2=(0.0, 0.0, -9.81), skin_m=1e-4,
+                     rebuild_clearance_m=1e-3)
+    sim.place_pebbles()
+    sim.cycle(1500)
+    save_state(tmp_path / "s.h5", sim)
+    sim.cycle(1500)
+    back, _, _ = load_state(tmp_path / "s.h5")
+    assert back.rebuild_clearance_m == 1e-3
+    back.cycle(1500)
+    assert np.array_equal(back.model.pos_m, m.pos_m) and back.dt_s == sim.dt_s
+    with pytest.raises(ValueError, match="rebuild_clearance_m"):
+        Simulation(m, p, rebuild_clearance_m=-1.0)

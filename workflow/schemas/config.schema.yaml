@@ -249,7 +249,8 @@ properties:
     type: object
     additionalProperties: false
     required: [impactor_shape, impactor_radius_mm, impactor_thickness_mm, impactor_mass_kg,
-               impactor_n_pebbles, drop_gap_mm, free_flight_skip, max_time_s, rest_velocity_m_s,
+               impactor_n_pebbles, drop_gap_mm, free_flight_skip, rebuild_clearance_mm,
+               max_time_s, rest_velocity_m_s,
                post_zero_transit_times, post_zero_loading_fraction, slow_speed_fraction,
                frame_interval_s, min_frames]
     properties:
@@ -274,6 +275,14 @@ properties:
       free_flight_skip:
         description: If true, the force-free flight is advanced analytically to 1 mm above contact (saves steps, same result).
         type: boolean
+      rebuild_clearance_mm:
+        description: >-
+          A grain in flight (no neighbour within the Verlet skin) triggers a neighbour rebuild
+          only once it has moved half its clearance to the nearest ball, credited up to this
+          many mm, instead of half a skin: the same contacts, fewer rebuilds while the column
+          splashes (soilimpact.dem.neighbours.displacement_weights). 0 = the plain skin test.
+        type: number
+        minimum: 0
       max_time_s:
         description: >-
           Safety cap on simulated time after first contact, s. "auto" (default) derives it from

@@ -58,7 +58,7 @@ Control = namedtuple("Control", ["gravity", "local_damping", "dt", "max_overlap_
 Scratch = namedtuple("Scratch", ["wpoint_ref", "iptr", "inv", "nseg", "alist", "ilist",
                                  "flist", "fgap", "bdisp", "nl", "bw_ptr", "bw_w", "wk",
                                  "wc_ptr", "wc_idx", "wc_ball", "bs", "acc", "lbuf", "nwbuf",
-                                 "gbuf", "pact", "pinact", "pwork"])
+                                 "gbuf", "pact", "pinact", "pwork", "dwt"])
 Window = namedtuple("Window", ["nt", "s0", "s1", "n", "every", "wstart", "med_ser", "ctl",
                                "bounds", "xg", "xgptr", "xerr", "tres", "td2", "tcyc", "tstep",
                                "dnow", "xlist", "xbuf", "pe", "be", "wout"])

@@ -121,7 +121,7 @@ def unpack_balls(bs, pos, vel, angvel):
 @njit(cache=True)
 def prepare_walls(wkind, wpoint, wdir, wradius, wextent, wmass, wactive, pos, radius, mass,
                   wshear, reach, law):
-    """Ball-wall candidates within ``reach`` (gap < reach) of the active walls, their
+    """Ball-wall candidates within ``reach[b]`` (gap < reach) of the active walls, their
     constants under ``law`` (bundles.LawParams).
 
     Returns (bw_ptr (N+1), bw_w (C): the candidate walls of ball b, ascending, are
@@ -149,7 +149,7 @@ def prepare_walls(wkind, wpoint, wdir, wradius, wextent, wmass, wactive, pos, ra
                 inside = wall_in_reach(wkind[w], wpoint[w, 0], wpoint[w, 1], wpoint[w, 2],
                                        wdir[w, 0], wdir[w, 1], wdir[w, 2], wradius[w],
                                        wextent[w, 0], wextent[w, 1], pos[b, 0], pos[b, 1],
-                                       pos[b, 2], radius[b], reach)
+                                       pos[b, 2], radius[b], reach[b])
                 if not inside:
                     if sweep == 1:
                         wshear[b, w, 0] = 0.0

@@ -38,7 +38,13 @@ from .integrate import (
     kinetic_energy,
     stiffness_timestep,
 )
-from .neighbours import build_pairs, carry_history, max_displacement2
+from .neighbours import (
+    build_pairs,
+    carry_history,
+    displacement_weights,
+    max_displacement2,
+    rebuild_needed,
+)
 from .ordering import spatial_order
 from .parallel import SCHED_PAR, SCHED_SER, SCHED_SIZE
 from .rolling import reference_rolling
@@ -89,9 +95,10 @@ class ContactParams:
 
 
 @njit(cache=True)
-def advance(n, balls, clumps, walls, pairs, law, control, energy, err):
+def advance(n, balls, clumps, walls, pairs, law, control, energy, err, dwt):
     """Run up to n cycles; returns (cycles done, rebuild needed). The bundles of bundles.py:
-    balls, clumps, walls, pairs (the Verlet list, int64), law (LawParams), control."""
+    balls, clumps, walls, pairs (the Verlet list, int64), law (LawParams), control; dwt:
+    the balls' displacement weights of the rebuild test (neighbours.displacement_weights)."""
     pos = balls.pos
     vel = balls.vel
     angvel = balls.angvel
@@ -139,7 +146,8 @@ def advance(n, balls, clumps, walls, pairs, law, control, energy, err):
                          balls.offset, gravity, local_damping, dt, energy)
         integrate_walls(walls.point, walls.vel, walls.mass, walls.active, wforce, gravity, dt,
                         energy)
-        if max_displacement2(pos, pos_ref) > half_skin2:
+        if (max_displacement2(pos, pos_ref) > half_skin2
+                and rebuild_needed(pos, pos_ref, dwt, balls.body, True, half_skin2)):
             done = s + 1
             rebuild = True
             break
@@ -179,7 +187,10 @@ class Simulation:
     gravity_m_s2: vector; local_damping: alpha (0 for dynamic stages); timestep_safety and
     steps_per_contact: dt = min(safety * stiffness_timestep, contact_duration /
     steps_per_contact) (recomputed at each neighbour rebuild) unless dt_s is given; skin_m:
-    Verlet skin; max_overlap_fraction: blow-up guard. energy and
+    Verlet skin; rebuild_clearance_m: a grain in flight (no neighbour within the skin)
+    triggers a rebuild only once it has moved half its clearance, credited up to this, not
+    half a skin (neighbours.displacement_weights: the same contacts, fewer rebuilds while
+    grains splash; 0 = off, the plain skin test); max_overlap_fraction: blow-up guard. energy and
     restore_dt_s resume a saved run (io.load_state) without recomputing anything.
     threads: numba threads for the cycle (None: the environment variable
     ``SOILIMPACT_THREADS``, else 1); results are bit-identical for any thread count. With
@@ -196,7 +207,8 @@ class Simulation:
 
     def __init__(self, model, params, gravity_m_s2=(0.0, 0.0, 0.0), local_damping=0.0,
                  timestep_safety=0.8, skin_m=2e-4, max_overlap_fraction=0.5, dt_s=None,
-                 energy=None, restore_dt_s=None, threads=None, steps_per_contact=20.0):
+                 energy=None, restore_dt_s=None, threads=None, steps_per_contact=20.0,
+                 rebuild_clearance_m=0.0):
         self.model = model
         self.params = params
         self.gravity = np.asarray(gravity_m_s2, np.float64).reshape(3).copy()
@@ -206,6 +218,9 @@ class Simulation:
         if not self.steps_per_contact > 0.0:
             raise ValueError(f"steps_per_contact must be > 0, not {steps_per_contact}")
         self.skin_m = float(skin_m)
+        self.rebuild_clearance_m = float(rebuild_clearance_m)
+        if not self.rebuild_clearance_m >= 0.0:
+            raise ValueError(f"rebuild_clearance_m must be >= 0, not {rebuild_clearance_m}")
         self.max_overlap_fraction = float(max_overlap_fraction)
         self.fixed_dt = dt_s
         self.dt_s = float(dt_s) if dt_s is not None else 0.0
@@ -310,17 +325,26 @@ class Simulation:
                    "flist": np.zeros(npair, np.uint32), "fgap": np.zeros(npair),
                    "bdisp": np.zeros(nblk),        # per block: its balls' largest displacement
                    "gbuf": np.empty(npair, np.uint32),
-                   "nl": np.array([0, 0, 1], np.int64)}
+                   "nl": np.array([0, 0, 1], np.int64), "dwt": self._displacement_weights()}
         self._prepare_walls()
+
+    def _displacement_weights(self):
+        """The balls' weights in the rebuild test, from the positions of the last build
+        (pos_ref: the same after a resume) and its pair list."""
+        m = self.model
+        return displacement_weights(m.pos_ref_m, m.radius_m, m.body, m.fixed, m.pair_i,
+                                    m.pair_j, self.skin_m, self.rebuild_clearance_m)
 
     def _prepare_walls(self):
         m, p = self.model, self.params
-        # candidates within 2 skins: a ball moves < skin from here before the next full
-        # rebuild (< skin/2 from pos_ref, twice), a wall < skin/2 before the next wall rebuild
+        # candidates within skin + 2 e: a ball moves < 2 e from here before the next full
+        # rebuild (< e from pos_ref, twice; e = skin/2 but for a grain in flight, see
+        # displacement_weights), a wall < skin/2 before the next wall rebuild
+        k = self._k
+        reach = self.skin_m * (1.0 + 1.0 / np.sqrt(k["dwt"]))
         bw_ptr, bw_w, wk, wc_ptr, wc_idx, wc_ball = prepare_walls(
             m.wkind, m.wpoint_m, m.wdir, m.wradius_m, m.wextent_m, m.wmass_kg, m.wactive,
-            m.pos_m, m.radius_m, m.mass_kg, m.wshear_N, 2.0 * self.skin_m, law_params(p))
-        k = self._k
+            m.pos_m, m.radius_m, m.mass_kg, m.wshear_N, reach, law_params(p))
         k.update(bw_ptr=bw_ptr, bw_w=bw_w, wk=wk, wc_ptr=wc_ptr, wc_idx=wc_idx, wc_ball=wc_ball,
                  wall_key=tuple(a.copy() for a in self._wall_key()),
                  wpoint_ref=m.wpoint_m.copy(), wshear=m.wshear_N)
@@ -432,7 +456,8 @@ class Simulation:
     def _advance_reference(self, n):
         """Up to n cycles of the plain reference loop ``advance`` (for tests)."""
         m = self.model
-        done, need = advance(n, *self._bundles(m.pair_i, m.pair_j), self.energy, self.err)
+        done, need = advance(n, *self._bundles(m.pair_i, m.pair_j), self.energy, self.err,
+                             self._displacement_weights())
         return done, NEED_REBUILD if need else NEED_NONE
 
     def cycle(self, n, reference=False):

@@ -64,6 +64,7 @@ def save_state(path, sim, meta=None, extra=None):
             s.attrs["timestep_safety"] = sim.timestep_safety
             s.attrs["steps_per_contact"] = sim.steps_per_contact
             s.attrs["skin_m"] = sim.skin_m
+            s.attrs["rebuild_clearance_m"] = sim.rebuild_clearance_m
             s.attrs["max_overlap_fraction"] = sim.max_overlap_fraction
             s.attrs["fixed_dt"] = -1.0 if sim.fixed_dt is None else float(sim.fixed_dt)
             s.attrs["dt_s"] = sim.dt_s
@@ -123,6 +124,8 @@ def load_state(path):
                          # (files written before the contact-duration bound: its default)
                          steps_per_contact=float(s.attrs.get("steps_per_contact", 20.0)),
                          skin_m=float(s.attrs["skin_m"]),
+                         # (files written before the flight clearance: off)
+                         rebuild_clearance_m=float(s.attrs.get("rebuild_clearance_m", 0.0)),
                          max_overlap_fraction=float(s.attrs["max_overlap_fraction"]),
                          dt_s=None if fixed_dt < 0 else fixed_dt,
                          energy=s["energy_J"][()], restore_dt_s=float(s.attrs["dt_s"]))

@@ -4,23 +4,34 @@
 j), excluding pebbles of the same clump and pairs of two fixed balls. The grains are binned
 in cubic cells of side 2 r_max + skin (r_max of the free balls; larger pebbles search the
 cells within their own reach). A compact cloud gets a dense cell table (a counting sort:
-O(N + cells)); when splashed balls fly far and the box would hold more than ~4 cells per
-ball, the cells are kept sparse (a sort of the cell keys and a binary search per neighbour
-column), so memory stays O(N). Either way one pass over the balls, nine cell columns each
-(measured 6-8x faster than 27 binary searches per ball in two passes). Cells sized by the
-impactor's pebbles (1.8x the grains), as before, took 1.4x the time of these for the
-impact's column and impactor (A/B in one process; the column alone: the same time).
+O(N + cells)); only when splashed balls fly so far that the box would hold more than
+DENSE_CELLS_PER_BALL cells per ball (and a million), the cells are kept sparse (a sort of
+the cell keys and a binary search per neighbour column), so memory stays bounded. A dense
+table of a box swept by an impact's splash (141,588 cells for 9,551 balls and pebbles)
+took 2.4 ms a build against 9.3 ms sparse: a zeroed table and a prefix sum cost ~1 ns a
+cell, 27 binary searches per ball ~1 us (benchmarks/RUNS.md, run AQ). Either way one pass
+over the balls, nine cell columns each (measured 6-8x faster than 27 binary searches per
+ball in two passes). Cells sized by the impactor's pebbles (1.8x the grains), as before,
+took 1.4x the time of these for the impact's column and impactor (A/B in one process; the
+column alone: the same time).
 
 The list is rebuilt only when some ball has moved more than skin/2 since the last build
-(then no pair can have closed a gap of ``skin`` unseen). Contact history (shear force, bond
+(then no pair can have closed a gap of ``skin`` unseen), or a grain in flight more than
+half its clearance (``displacement_weights``: with nothing within its skin it could not
+touch anything sooner). Contact history (shear force, bond
 flag, normal force) is carried across a rebuild by merging the two sorted key lists.
 """
+import math
 from collections import namedtuple
 
 import numpy as np
 from numba import njit
 
 from .rows import set3
+
+#: a dense cell table up to this many cells per binned ball (plus 2^20): ~1 MB per 1,000
+#: balls at most, and a prefix sum of ~1 ns per cell, cheaper than the sparse table's searches
+DENSE_CELLS_PER_BALL = 128
 
 #: a grid of binned balls, as ``_search`` reads it: ``_bin``'s (dense, cstart, skeys, order,
 #: sp, cx, cy, cz) and the grid's cells per axis (nx, ny, nz)
@@ -61,7 +72,7 @@ def _bin(pos, radius, members, lo, inv_h, nx, ny, nz):
         i = members[t]
         keys[t] = (cx[i] * ny + cy[i]) * nz + cz[i]
     ncell = nx * ny * nz
-    dense = ncell <= 4 * nm + 4096
+    dense = ncell <= DENSE_CELLS_PER_BALL * nm + (1 << 20)
     if dense:
         cstart, fill = bucket_starts(keys, ncell)
         order = np.empty(nm, np.int64)
@@ -123,6 +134,18 @@ def _sort_pairs(pair_i, pair_j, n):
     return out_i, out_j
 
 
+@njit(cache=True, inline="always")
+def _cell_run(dense, cstart, skeys, k0, k1):
+    """The members of the consecutive cells k0 .. k1 of a grid (``_bin``): order[s:e]."""
+    if dense:
+        return cstart[k0], cstart[k1 + 1]
+    s = np.searchsorted(skeys, k0)
+    e = s
+    while e < skeys.shape[0] and skeys[e] <= k1:
+        e += 1
+    return s, e
+
+
 @njit(cache=True)
 def _search(pos, radius, body, fixed, skin, searchers, reach, above_i, grid, jb, pair_i,
             pair_j, m):
@@ -144,7 +167,6 @@ def _search(pos, radius, body, fixed, skin, searchers, reach, above_i, grid, jb,
     nx = grid.nx
     ny = grid.ny
     nz = grid.nz
-    nmem = order.shape[0]
     for k in range(searchers.shape[0]):
         i = searchers[k]
         xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], radius[i]
@@ -158,16 +180,8 @@ def _search(pos, radius, body, fixed, skin, searchers, reach, above_i, grid, jb,
         c = 0
         for a in range(a0, a1 + 1):
             for b in range(b0, b1 + 1):
-                k0 = (a * ny + b) * nz + c0
-                k1 = (a * ny + b) * nz + c1
-                if dense:
-                    s = cstart[k0]
-                    e = cstart[k1 + 1]
-                else:
-                    s = np.searchsorted(skeys, k0)
-                    e = s
-                    while e < nmem and skeys[e] <= k1:
-                        e += 1
+                s, e = _cell_run(dense, cstart, skeys, (a * ny + b) * nz + c0,
+                                 (a * ny + b) * nz + c1)
                 for t in range(s, e):
                     j = order[t]
                     if only_above and j <= i:
@@ -336,3 +350,80 @@ def max_displacement2(pos, pos_ref):
         if d2 > m:
             m = d2
     return m
+
+
+@njit(cache=True)
+def displacement_weights(pos, radius, body, fixed, pair_i, pair_j, skin, cap):
+    """Per ball, the weight w of its squared displacement in the rebuild test (a rebuild
+    when some ball has w d^2 > (skin / 2)^2), for the pair list (pair_i, pair_j) just built
+    from ``pos`` with ``skin``.
+
+    The list holds every pair with a gap below the skin, so it stays complete while
+    e_i + e_j < g_ij for every pair left out (e a ball's displacement since the build, g
+    the gap at the build). A free grain with no pair in the list (a grain in flight) has
+    its clearance c_i = min_j g_ij >= skin; every ball may move half of max(skin, c), the
+    others' c capped at the skin: e_i + e_j <= (c_i + c_j) / 2 <= g_ij. So a grain in
+    flight may move half its clearance (credited up to ``cap``) instead of half a skin, and
+    w = (skin / max(skin, c))^2, slightly raised against rounding; w = 1 for every other
+    ball (pebbles, fixed balls, grains with a listed pair) and everywhere when cap <= skin.
+    The contacts are the same; only when rebuilds fall changes. The clearance is taken
+    to every other ball (pebbles and fixed balls too), in cells of side 2 r_max + cap.
+    """
+    n = pos.shape[0]
+    w = np.ones(n)
+    if n < 2 or not cap > skin:
+        return w
+    listed = np.zeros(n, np.bool_)
+    for p in range(pair_i.shape[0]):
+        listed[pair_i[p]] = True
+        listed[pair_j[p]] = True
+    ns = 0
+    for i in range(n):
+        if body[i] < 0 and not fixed[i] and not listed[i]:
+            ns += 1
+    if ns == 0:
+        return w
+    searchers = np.empty(ns, np.int64)
+    ns = 0
+    for i in range(n):
+        if body[i] < 0 and not fixed[i] and not listed[i]:
+            searchers[ns] = i
+            ns += 1
+    h = 2.0 * radius.max() + cap
+    members = np.arange(n)
+    lo, nx, ny, nz = _grid_dims(pos, members, h)
+    dense, cstart, skeys, order, sp, cx, cy, cz = _bin(pos, radius, members, lo, 1.0 / h,
+                                                       nx, ny, nz)
+    for k in range(ns):
+        i = searchers[k]
+        xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], radius[i]
+        c = cap
+        for a in range(max(cx[i] - 1, 0), min(cx[i] + 1, nx - 1) + 1):
+            for b in range(max(cy[i] - 1, 0), min(cy[i] + 1, ny - 1) + 1):
+                s, e = _cell_run(dense, cstart, skeys, (a * ny + b) * nz + max(cz[i] - 1, 0),
+                                 (a * ny + b) * nz + min(cz[i] + 1, nz - 1))
+                for t in range(s, e):
+                    if order[t] == i:
+                        continue
+                    dx = sp[t, 0] - xi
+                    dy = sp[t, 1] - yi
+                    dz = sp[t, 2] - zi
+                    reach = ri + sp[t, 3] + c
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 < reach * reach:
+                        c = max(math.sqrt(d2) - ri - sp[t, 3], 0.0)
+        if c > skin:
+            # (1 + 1e-9) ** 2 and 1e-15 m: against the rounding of the gaps and the test
+            w[i] = (skin / max(skin, c * (1.0 - 1e-9) - 1e-15)) ** 2
+    return w
+
+
+@njit(cache=True)
+def rebuild_needed(pos, pos_ref, weight, body, with_pebbles, half_skin2):
+    """Whether some ball has weight * displacement^2 > (skin / 2)^2 (``displacement_weights``;
+    the pebbles only ``with_pebbles``: the fast kernels test them apart, serial.finish_step)."""
+    for i in range(pos.shape[0]):
+        if ((with_pebbles or body[i] < 0)
+                and weight[i] * displacement2(pos, pos_ref, i) > half_skin2):
+            return True
+    return False

@@ -404,7 +404,7 @@ def advance_parallel(nthreads, rebalance_every, sched, n, balls, clumps, walls, 
     pair_i = pairs.i
     pair_j = pairs.j
     (wpoint_ref, iptr, _inv, _nseg, _alist, _ilist, _flist, _fgap, bdisp, nl, bw_ptr, _bw_w, _wk,
-     wc_ptr, wc_idx, _wc_ball, bs, _acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork) = sc
+     wc_ptr, wc_idx, _wc_ball, bs, _acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork, _dwt) = sc
     dt = control.dt
     nb = pos.shape[0]
     nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK

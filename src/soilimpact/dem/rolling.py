@@ -157,7 +157,7 @@ def fast_rolling(pairs, balls, walls, sc, law, dt, energy):
     (engine.Simulation._prepare_walls). Slip and released energies booked; the stored one
     is evaluated at the end of a call (``stored_rolling_energy``)."""
     (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
-     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork) = sc
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork, _dwt) = sc
     radius = balls.radius
     _, slip, rel = pairs_rolling(pairs.i, pairs.j, pairs.rmom, bs, bs, BS_W, radius, law, dt,
                                  acc, 3)
@@ -190,7 +190,7 @@ def stored_rolling_energy(pairs, radius, law, wrm, sc):
         _, kr, _ = pair_rolling_stiffness(radius[pair_i[p]], radius[pair_j[p]], law)
         total += rolling_energy(rmom[p, 0], rmom[p, 1], rmom[p, 2], kr)
     (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
-     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork) = sc
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork, _dwt) = sc
     for c in range(wc_ball.shape[0]):
         b = wc_ball[c]
         wl = bw_w[c]

@@ -52,7 +52,7 @@ from .contact_lists import (
 )
 from .forces import ERR_OVERLAP, pair_dashpot_power, wall_dashpot_power
 from .integrate import integrate_walls
-from .neighbours import displacement2
+from .neighbours import displacement2, rebuild_needed
 from .rolling import fast_rolling, stored_rolling_energy
 from .rows import set3
 from .sweep import NX, range_step
@@ -150,7 +150,7 @@ def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, co
     (wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear,
      wrmom) = walls
     (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
-     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork) = sc
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork, _dwt) = sc
     gravity, _local_damping, dt, mof, half_skin2 = control
     pd = 0.0
     ps = 0.0
@@ -196,12 +196,18 @@ def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, co
         advance_bodies(F, T, clumps.bpos, clumps.bvel, clumps.bquat, clumps.bangmom,
                        clumps.bmass, clumps.binertia, gravity, control.local_damping, dt,
                        energy)
-        d2max = _place_rows(balls, clumps, sc, sc.pact, d2max)
+        d2peb = _place_rows(balls, clumps, sc, sc.pact, 0.0)
         if sc.pinact.shape[0] > 0 and not _pebbles_stay_near(clumps, sc.pwork, half_skin2):
-            d2max = _place_rows(balls, clumps, sc, sc.pinact, d2max)
+            d2peb = _place_rows(balls, clumps, sc, sc.pinact, d2peb)
+    else:
+        d2peb = 0.0
     integrate_walls(wpoint, walls.vel, wmass, wactive, wforce, gravity, dt, energy)
-    if d2max > half_skin2:
-        return NEED_REBUILD, d2max
+    # the sweep's d2max is the other balls': past half a skin, the test of each with its
+    # weight (a grain in flight may move farther: neighbours.displacement_weights)
+    if d2peb > half_skin2 or (d2max > half_skin2 and rebuild_needed(
+            bs, pos_ref, sc.dwt, body, False, half_skin2)):
+        return NEED_REBUILD, max(d2max, d2peb)
+    d2max = max(d2max, d2peb)
     for w in range(wkind.shape[0]):
         if wactive[w]:
             ex = wpoint[w, 0] - wpoint_ref[w, 0]
@@ -248,7 +254,7 @@ def contacts_dashpot_power(pairs, sc, law, wout, walls, with_walls, dt):
     (Scratch), law, walls."""
     pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pair_rmom = pairs
     (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
-     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork) = sc
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork, _dwt) = sc
     (wkind, wpoint, wdir, wradius, wextent, wvel, wmass, wactive, wfric, wforce, wshear,
      wrmom) = walls
     total = 0.0
@@ -326,7 +332,7 @@ def advance_serial(n, balls, clumps, walls, pairs, sc, law, control, energy, err
     (pos, vel, angvel, force, torque, fmag, _radius, _mass, inertia, _fixed, _body, offset,
      pos_ref) = balls
     (wpoint_ref, _iptr, _inv, _nseg, _alist, _ilist, _flist, _fgap, bdisp, nl, bw_ptr, _bw_w, _wk,
-     wc_ptr, wc_idx, _wc_ball, bs, _acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork) = sc
+     wc_ptr, wc_idx, _wc_ball, bs, _acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork, _dwt) = sc
     dt = control.dt
     nb = pos.shape[0]
     nbb = (nb + BALL_BLOCK - 1) // BALL_BLOCK

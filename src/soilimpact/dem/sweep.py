@@ -222,7 +222,7 @@ def range_step(lo, hi, xhi, final, d2now, xlist, xbuf, pe, be, wout, balls, wall
      wrmom) = walls
     pair_i, pair_j, pair_shear, pair_fn, pair_bonded, pair_rmom = pairs
     (wpoint_ref, iptr, inv, nseg, alist, ilist, flist, fgap, bdisp, nl, bw_ptr, bw_w, wk, wc_ptr,
-     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork) = sc
+     wc_idx, wc_ball, bs, acc, lbuf, nwbuf, gbuf, _pact, _pinact, _pwork, _dwt) = sc
     tenf = law.tenf
     shearf = law.shearf
     shear_limited = law.shear_limited

@@ -95,7 +95,8 @@ def impact_job(column_path, v0_m_s, material, impact, dem, metrics_path, run_pat
                          local_damping=0.0, timestep_safety=dem_si["timestep_safety"],
                          steps_per_contact=dem_si["steps_per_contact"],
                          skin_m=dem_si["verlet_skin_m"],
-                         max_overlap_fraction=dem_si["max_overlap_fraction"])
+                         max_overlap_fraction=dem_si["max_overlap_fraction"],
+                         rebuild_clearance_m=imp_cfg["rebuild_clearance_m"])
         if imp.shape == "clump":
             sim.place_pebbles()
     n_bonds = int(sim.model.pair_bonded.sum())
