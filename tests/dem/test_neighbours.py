@@ -303,23 +303,27 @@ def test_grains_in_flight_rebuild_less_and_change_no_bit(params, rho, rng, refer
     """The spray at a fixed step, with the flight credit (rebuild_clearance_m) and without:
     bit-identical trajectories, wall histories and forces (no contact missed: a late one
     would change every bit after it), with far fewer rebuilds; the fast kernels and the
-    reference loop alike."""
+    reference loop alike, and two threads."""
     m0, n_shot = _spray(rng, rho)
     assert n_shot >= 25
     p = params(fric=0.3, ks_over_kn=0.5, dp_nratio=0.2, dp_sratio=0.05)
     runs = []
-    for cap in (0.0, 1e-3):
+    for cap, threads in ((0.0, 1), (1e-3, 1), (1e-3, 2)):
+        if reference and threads > 1:
+            continue
         m = m0.copy()
         sim = Simulation(m, p, gravity_m_s2=(0.0, 0.0, -9.81), dt_s=5e-8, skin_m=1e-4,
-                         rebuild_clearance_m=cap)
+                         rebuild_clearance_m=cap, threads=threads)
+        sim.rebalance_every = 0                      # (every cycle on both threads)
         sim.place_pebbles()
         for _ in range(30):
             sim.cycle(200, reference=reference)
         runs.append((m, sim))
-    (ma, sa), (mb, sb) = runs
-    for name in ("pos_m", "vel_m_s", "angvel_rad_s", "wshear_N", "wforce_N", "bpos_m",
-                 "bvel_m_s"):
-        assert np.array_equal(getattr(ma, name), getattr(mb, name)), name
+    (ma, sa), (mb, sb) = runs[:2]
+    for mc, _ in runs[1:]:
+        for name in ("pos_m", "vel_m_s", "angvel_rad_s", "wshear_N", "wforce_N", "bpos_m",
+                     "bvel_m_s"):
+            assert np.array_equal(getattr(ma, name), getattr(mc, name)), name
     moved = np.linalg.norm(ma.pos_m - m0.pos_m, axis=1)
     assert moved[120:].max() > 10 * 1e-4                 # the flights cross many skins
     low = slice(120 + n_shot - 4, 120 + n_shot)          # the four shot down at the floor
