@@ -96,7 +96,7 @@ calibration:                    # issue 8: Duncan-Chang a, b measured on the DEM
   max_axial_strain: 0.05        # end of each test (the deviator levels off by ~2 % in these columns)
   fit_strain_min: 0.005         # points with eps above this enter the fit (seating excluded)
   local_damping: 0.7            # as in PFC's lab tests (quasi-static stage)
-  density_scaling: none         # none | rotational | full (PFC's; 1.6x fewer cycles, q and b within 2 % but a not within 10 % at paper scale: docs/density_scaling.md)
+  density_scaling: none         # none | rotational | full: 1.6x fewer cycles, q_peak within 2 %, but a, the fit's near-zero intercept, moves beyond 10 % (across zero under rotational) at paper scale: docs/density_scaling.md
   servo_gain: 0.5               # PFC servo alpha of the confining wall
   servo_interval_steps: 20      # cycles between servo updates (and stop checks)
   record_interval_steps: 200    # cycles between points of the stress-strain curve
