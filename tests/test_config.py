@@ -293,6 +293,25 @@ def test_snakemake_dry_run_accepts_the_ci_config(tmp_path):
     assert "theory_table" in result.stdout and "fig2" in result.stdout
 
 
+def test_the_longest_jobs_get_the_highest_priority(tmp_path):
+    """After the packing the jobs share the cores longest first (workflow/rules/common.smk):
+    the confined compression tests, then the impacts by falling duration (1 m/s first),
+    the unconfined test and last its rate check."""
+    result = run_snakemake(REPO / "config" / "config.yaml", tmp_path)
+    assert result.returncode == 0, result.stdout + result.stderr
+    prio = {}
+    for block in re.split(r"\n(?=\[)", result.stdout):       # one block per planned job
+        out = re.search(r"output: results/(impact/v[\d.]+|calibration/tests/s[\d.]+Pa_\w+)",
+                        block)
+        p = re.search(r"priority: (\d+)", block)
+        if out:
+            prio[out.group(1)] = int(p.group(1)) if p else 0
+    imp = [prio[f"impact/v{v}"] for v in (1, 2, 3, 4, 5)]
+    confined = [prio["calibration/tests/s5000Pa_main"], prio["calibration/tests/s20000Pa_main"]]
+    assert min(confined) > imp[0] > imp[1] > imp[2] >= imp[4]
+    assert prio["calibration/tests/s0Pa_main"] > prio["calibration/tests/s0Pa_ratecheck"] > 0
+
+
 # ------------------------------------- numbers given on the command line (issue 26 item 8)
 
 def test_command_line_numeric_text_becomes_numbers_for_number_keys_only(cfg):

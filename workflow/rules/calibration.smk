@@ -24,7 +24,7 @@ rule compression_test:
     wildcard_constraints:
         s3=r"\d+(\.\d+)?",
         rate="main|ratecheck",
-    priority: int(COMPRESSION_TEST_MINUTES)
+    priority: compression_priority
     threads: 1
     resources:
         # measured: ~0.2 GB; confined, ~1M cycles of the 5225-ball column at 0.05 m/s to

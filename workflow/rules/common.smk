@@ -54,12 +54,22 @@ def _variant_table_params(names):
 
 
 # ---- scheduling: the longest jobs first (Snakemake's priority), so that after the packing
-# the last core is not left waiting on one long impact. Estimated minutes on one core at
-# paper scale: an impact of a column without strength lasts ~ L0 / v0 (the sweep), and
-# the compression tests about as long as a 2 m/s impact (docs/results/README.md).
-IMPACT_MINUTES_AT_1_M_S = 30.0
-COMPRESSION_TEST_MINUTES = 13.0
+# the last core is not left waiting on one long job. Estimated minutes on one core at
+# paper scale (docs/results/README.md, the run of 45cf50c): an impact of a column without
+# strength lasts ~ L0 / v0 (the sweep: 7.8 min at 1 m/s, 3.6 at 2 m/s); a confined
+# compression test 11 - 13 min (5 and 20 kPa), the unconfined one ~4 min (it fails
+# early), its rate check at rate_check_speed_factor times the platen speed less again.
+IMPACT_MINUTES_AT_1_M_S = 8.0
+CONFINED_TEST_MINUTES = 13.0
+UNCONFINED_TEST_FRACTION = 0.3
 
 
 def impact_priority(wildcards):
     return int(round(IMPACT_MINUTES_AT_1_M_S / float(wildcards.v)))
+
+
+def compression_priority(wildcards):
+    minutes = CONFINED_TEST_MINUTES * (1.0 if float(wildcards.s3) > 0 else UNCONFINED_TEST_FRACTION)
+    if wildcards.rate == "ratecheck":
+        minutes /= CAL["rate_check_speed_factor"]
+    return int(round(minutes))
