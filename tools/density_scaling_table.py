@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from soilimpact.analysis.fits import _fit_row
+from soilimpact.analysis.fits import fit_test
 
 
 def _pairs(items):
@@ -68,7 +68,7 @@ def tests_table(runs):
         tests = {}
         for p in sorted(folder.glob("s*Pa_main.json")):
             t = json.loads(p.read_text())
-            row = _fit_row(t, t["calibration_config"])
+            row = fit_test(t, t["calibration_config"])
             tests[t["sigma3_target_Pa"]] = (t, row)
         by_run.append((label, tests))
     sigmas = sorted(set().union(*(set(t) for _, t in by_run)))
@@ -80,7 +80,7 @@ def tests_table(runs):
             if s3 not in tests:
                 continue
             t, row = tests[s3]
-            a = row["a_per_Pa"] if row["a_per_Pa"] is not None else None
+            a = row["a_per_Pa"]
             raw = f" (raw {row['a_fit_raw']:.2e})" if a is None and row.get("a_fit_raw") else ""
             q_ult = row["q_ult_Pa"]
             q_ult = "-" if q_ult is None else f"{q_ult / 1e3:.2f}"

@@ -55,7 +55,7 @@ def _variant_table_params(names):
 
 # ---- scheduling: the longest jobs first (Snakemake's priority), so that after the packing
 # the last core is not left waiting on one long job. Estimated minutes on one core at
-# paper scale (docs/results/README.md, the run of 45cf50c): an impact of a column without
+# paper scale (docs/results/README.md, the run of 4595ed8): an impact of a column without
 # strength lasts ~ L0 / v0 (the sweep: 7.8 min at 1 m/s, 3.6 at 2 m/s); a confined
 # compression test 11 - 13 min (5 and 20 kPa), the unconfined one ~4 min (it fails
 # early), its rate check at rate_check_speed_factor times the platen speed less again.

@@ -55,7 +55,8 @@ def hyperbola(eps, a_per_Pa, b_per_Pa):
     return eps / (a_per_Pa + b_per_Pa * eps)
 
 
-def _fit_row(t, cal):
+def fit_test(t, cal):
+    """One compression test's Duncan-Chang fit and conditions, as calibrate() tabulates it."""
     c = t["curve"]
     fit = fit_duncan_chang(c["axial_strain"], c["deviator_Pa"], cal["fit_strain_min"],
                            cal["max_axial_strain"])
@@ -99,10 +100,10 @@ def calibrate(tests, cal, bulk_density_kg_m3, rate_tests=()):
     (``theory.preferred_sigma3_Pa`` and the note say so). tests: compression_test results
     at the main speed; rate_tests: the same sigma3 at another speed (``rate_check``).
     Returns duncan_chang.json's content (without provenance)."""
-    rows = [_fit_row(t, cal) for t in sorted(tests, key=lambda t: t["sigma3_target_Pa"])]
+    rows = [fit_test(t, cal) for t in sorted(tests, key=lambda t: t["sigma3_target_Pa"])]
     checks = []
     for t in rate_tests:
-        row = _fit_row(t, cal)
+        row = fit_test(t, cal)
         main = [r for r in rows if r["sigma3_target_Pa"] == row["sigma3_target_Pa"]]
         if main:
             checks.append({"sigma3_target_Pa": row["sigma3_target_Pa"], "fit": row,

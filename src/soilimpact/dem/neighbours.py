@@ -18,8 +18,8 @@ column alone: the same time).
 The list is rebuilt only when some ball has moved more than skin/2 since the last build
 (then no pair can have closed a gap of ``skin`` unseen), or a grain in flight more than
 half its clearance (``displacement_weights``: with nothing within its skin it could not
-touch anything sooner). Contact history (shear force, bond
-flag, normal force) is carried across a rebuild by merging the two sorted key lists.
+touch anything sooner). Contact history (shear force, bond flag, normal force) is carried
+across a rebuild by merging the two sorted key lists.
 """
 import math
 from collections import namedtuple
@@ -377,25 +377,15 @@ def displacement_weights(pos, radius, body, fixed, pair_i, pair_j, skin, cap):
     for p in range(pair_i.shape[0]):
         listed[pair_i[p]] = True
         listed[pair_j[p]] = True
-    ns = 0
-    for i in range(n):
-        if body[i] < 0 and not fixed[i] and not listed[i]:
-            ns += 1
-    if ns == 0:
+    searchers = np.flatnonzero((body < 0) & (fixed == 0) & ~listed)
+    if searchers.shape[0] == 0:
         return w
-    searchers = np.empty(ns, np.int64)
-    ns = 0
-    for i in range(n):
-        if body[i] < 0 and not fixed[i] and not listed[i]:
-            searchers[ns] = i
-            ns += 1
     h = 2.0 * radius.max() + cap
     members = np.arange(n)
     lo, nx, ny, nz = _grid_dims(pos, members, h)
     dense, cstart, skeys, order, sp, cx, cy, cz = _bin(pos, radius, members, lo, 1.0 / h,
                                                        nx, ny, nz)
-    for k in range(ns):
-        i = searchers[k]
+    for i in searchers:
         xi, yi, zi, ri = pos[i, 0], pos[i, 1], pos[i, 2], radius[i]
         c = cap
         for a in range(max(cx[i] - 1, 0), min(cx[i] + 1, nx - 1) + 1):
@@ -413,7 +403,8 @@ def displacement_weights(pos, radius, body, fixed, pair_i, pair_j, skin, cap):
                     if d2 < reach * reach:
                         c = max(math.sqrt(d2) - ri - sp[t, 3], 0.0)
         if c > skin:
-            # (1 + 1e-9) ** 2 and 1e-15 m: against the rounding of the gaps and the test
+            # the clearance lowered by 1e-9 of itself and 1e-15 m: against the rounding
+            # of the gaps and of the test
             w[i] = (skin / max(skin, c * (1.0 - 1e-9) - 1e-15)) ** 2
     return w
 

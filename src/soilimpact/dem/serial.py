@@ -186,6 +186,7 @@ def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, co
             sz -= wout[c, 2]
         set3(wforce, w, 0, sx, sy, sz)
     nbody = clumps.bmass.shape[0]
+    d2peb = 0.0                                # the pebbles' largest squared displacement
     if nbody > 0:
         # the pebbles within reach of a contact (sc.pact) give the clumps their forces (the
         # others add exact zeros) and are placed every cycle; the others only once they
@@ -196,11 +197,9 @@ def finish_step(energy, pe, be, wout, d2max, final, balls, clumps, walls, sc, co
         advance_bodies(F, T, clumps.bpos, clumps.bvel, clumps.bquat, clumps.bangmom,
                        clumps.bmass, clumps.binertia, gravity, control.local_damping, dt,
                        energy)
-        d2peb = _place_rows(balls, clumps, sc, sc.pact, 0.0)
+        d2peb = _place_rows(balls, clumps, sc, sc.pact, d2peb)
         if sc.pinact.shape[0] > 0 and not _pebbles_stay_near(clumps, sc.pwork, half_skin2):
             d2peb = _place_rows(balls, clumps, sc, sc.pinact, d2peb)
-    else:
-        d2peb = 0.0
     integrate_walls(wpoint, walls.vel, wmass, wactive, wforce, gravity, dt, energy)
     # the sweep's d2max is the other balls': past half a skin, the test of each with its
     # weight (a grain in flight may move farther: neighbours.displacement_weights)
