@@ -207,6 +207,7 @@ def tiny_calibration(outdir):
 
 def snakemake(cfgfile, *args):
     cmd = [sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "-d", str(REPO),
+           "--nolock",  # tests share this directory; an unlock removes all locks
            "--configfile", str(cfgfile), "--cores", "2", *args]
     res = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
     assert res.returncode == 0, f"{' '.join(cmd)}:\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}"

@@ -290,8 +290,10 @@ def cluster(request):
 
 # ---------------------------------------------------------------------- the studies
 def snakemake_cmd(cfgfile, *args):
+    # --nolock: tests run side by side in one directory, and Snakemake's unlock removes
+    # the whole lock folder under the other run's feet
     return [sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "-d", str(REPO),
-            "--configfile", str(cfgfile), *args]
+            "--nolock", "--configfile", str(cfgfile), *args]
 
 
 def slurm_args(c, logdir):

@@ -32,6 +32,7 @@ def tiny_study(outdir):
 
 def snakemake(cfgfile, *args, check=True):
     cmd = [sys.executable, "-m", "snakemake", "-s", str(REPO / "Snakefile"), "-d", str(REPO),
+           "--nolock",  # tests share this directory; an unlock removes all locks
            "--configfile", str(cfgfile), "--cores", "2", *args]
     res = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO)
     if check and res.returncode != 0:
