@@ -19,6 +19,7 @@ outdir: results_ci              # REDUCED run: outputs apart from results/
 seed: 20240626                  # packing RNG seed (replicate r uses seed + r)
 replicates: 2                   # REDUCED: two packings (seed, seed + 1) give the DEM spread
 velocities_m_s: [1, 2, 3, 4, 5] # impact velocities v0 (paper §3.2, Table 1)
+share_idle_cores: true          # a local run's idle cores go to its running DEM jobs as threads (same bits; stages/cores.py)
 
 theory:
   # Paper convention (paper §2.3): numbers used as written, v in m/s -> reproduces Table 1.

@@ -8,6 +8,7 @@ outdir: results                 # every output of docs/study.md §5 is written u
 seed: 20240626                  # packing RNG seed (replicate r uses seed + r)
 replicates: 1                   # packings per study (seed, seed + r); 2 or more give the DEM spread (error bars) of Figs. 5-6, at one more packing and set of impacts each
 velocities_m_s: [1, 2, 3, 4, 5] # impact velocities v0 (paper §3.2, Table 1)
+share_idle_cores: true          # a local run's idle cores go to its running DEM jobs as threads (same bits; stages/cores.py)
 
 theory:
   # Paper convention (paper §2.3): numbers used as written, v in m/s -> reproduces Table 1.

@@ -6,6 +6,8 @@ rely on: nothing to do when up to date, one new job for one new velocity, impact
 the packing) rerun when a contact parameter changes, only what v2 needs for v2's metrics.
 """
 import json
+import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -87,6 +89,21 @@ def test_every_output_of_the_contract_exists(study):
                     "n_splashed", "energy_balance_error"):
             assert key in m
             assert m[key] is not None or f"{key}_note" in m     # undefined says why
+
+
+def test_the_dem_jobs_share_the_runs_idle_cores(study):
+    """share_idle_cores reaches every DEM job of a local run (through the environment) with
+    the run's --cores; the lock files are gone once the jobs have ended."""
+    _, cfg, _ = study
+    out = Path(cfg["outdir"])
+    logs = [out / "logs" / "packing.log"] + sorted((out / "logs" / "impact").glob("v*.log"))
+    logs += sorted((out / "logs" / "calibration").glob("s*Pa_*.log"))
+    assert len(logs) >= 1 + len(cfg["velocities_m_s"])
+    cores = min(2, len(os.sched_getaffinity(0)))            # --cores 2, capped by the CPUs
+    for path in logs:
+        text = path.read_text()
+        assert re.search(rf"idle cores shared: \d of this run's {cores} cores", text), path
+    assert not list((out / ".core_share").glob("job-*.lock"))
 
 
 def test_packing_meets_the_relative_criteria(study):

@@ -2,6 +2,7 @@
 import os
 import re
 
+from soilimpact.stages.cores import CORE_SHARE_ENV, core_share_spec
 from soilimpact.stages.variants import STUDY, canonical, packing_owner, study_variants
 
 OUTDIR = config["outdir"]
@@ -10,6 +11,17 @@ OUTDIR = config["outdir"]
 def out(path):
     """Path of an output under the study's outdir (docs/study.md §5)."""
     return os.path.join(OUTDIR, path)
+
+
+# A local run's idle cores go to its running DEM jobs (share_idle_cores; soilimpact.stages.cores).
+# Through the environment, not a parameter: the core count is no reason to rerun a job.
+try:
+    RUN_CORES = workflow.cores
+except WorkflowError:  # no --cores (a dry run, the linter): nothing runs
+    RUN_CORES = None
+os.environ.pop(CORE_SHARE_ENV, None)
+if config["share_idle_cores"] and RUN_CORES:
+    os.environ[CORE_SHARE_ENV] = core_share_spec(out(".core_share"), RUN_CORES)
 
 
 # Output names of the impact velocities, as in impact/v{v}/ (`{:g}`: 1 -> "1", 2.5 -> "2.5").

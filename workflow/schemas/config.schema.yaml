@@ -13,7 +13,7 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 title: soilimpact study configuration
 type: object
 additionalProperties: false
-required: [outdir, seed, replicates, velocities_m_s, theory, column, material, dem, settling, impact,
+required: [outdir, seed, replicates, velocities_m_s, share_idle_cores, theory, column, material, dem, settling, impact,
            calibration, sensitivity, inverse, calibrate_material]
 
 $defs:
@@ -35,6 +35,9 @@ properties:
   replicates:
     description: Number of independent packings of the study (ensembles), integer >= 1.
     $ref: "#/$defs/positive_integer"
+  share_idle_cores:
+    description: "true: in a local run (one machine), the cores that no running job holds go to the running DEM jobs as extra threads (soilimpact.stages.cores), so that the study's last long job does not run on one core beside an idle one. The engine's results do not depend on the thread count, so this changes no result; false: each job keeps its rule's threads."
+    type: boolean
   velocities_m_s:
     description: Impact velocities v0 in m/s, each > 0 and distinct (paper §3.2 and Table 1 use 1, 2, 3, 4, 5).
     type: array

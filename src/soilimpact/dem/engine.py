@@ -52,6 +52,19 @@ from .serial import NEED_NONE, NEED_REBUILD, NEED_WALLS
 
 log = logging.getLogger("soilimpact.dem")
 
+#: How often (wall seconds) ``Simulation.run`` asks the thread policy for a thread count.
+THREAD_POLL_S = 2.0
+_thread_policy = [None]
+
+
+def set_thread_policy(policy):
+    """A process-wide source of the thread count: ``policy()`` -> threads, asked every
+    THREAD_POLL_S by ``Simulation.run`` of every simulation whose threads come from the
+    environment (``threads=None``), or None to stop asking. The bits do not depend on the
+    thread count, so a count changed mid-run changes none (``stages.cores.CoreShare``: a job
+    takes the cores the other jobs of its run leave idle)."""
+    _thread_policy[0] = policy
+
 
 class BlowUpError(RuntimeError):
     """The run went numerically wrong; the message names the step, time and balls."""
@@ -237,6 +250,7 @@ class Simulation:
         self._sched = np.zeros(SCHED_SIZE)
         self.n_serial_cycles = 0           # cycles run serially by the threaded kernels
         self.lost_bonds = 0
+        self.threads_from_policy = threads is None     # set_thread_policy may change them
         if threads is None:
             threads = int(os.environ.get("SOILIMPACT_THREADS", "1") or 1)
         self.threads = int(threads)
@@ -483,6 +497,13 @@ class Simulation:
                 self._prepare_walls()
         self.energy[en.E_KINETIC] = self.kinetic_energy()
 
+    def set_threads(self, threads):
+        """Run the next cycles on ``threads`` threads (the same bits for any count)."""
+        threads = max(1, int(threads))
+        if threads != self.threads:
+            log.info("step %d: %d -> %d threads", self.model.step, self.threads, threads)
+            self.threads = threads
+
     def _raise_blowup(self):
         m = self.model
         code, i, j = (int(x) for x in self.err)
@@ -512,6 +533,7 @@ class Simulation:
         start_step = self.model.step
         t0 = time.perf_counter()
         last_log = t0
+        last_poll = -np.inf
         next_ckpt = None
         if checkpoint is not None:
             next_ckpt = start_step + checkpoint[0]
@@ -524,6 +546,10 @@ class Simulation:
             n = min(check_every, max_steps - done)
             if next_ckpt is not None:
                 n = min(n, max(next_ckpt - self.model.step, 1))
+            if _thread_policy[0] is not None and self.threads_from_policy:
+                if time.perf_counter() - last_poll >= THREAD_POLL_S:
+                    last_poll = time.perf_counter()
+                    self.set_threads(_thread_policy[0]())
             self.cycle(n)
             now = time.perf_counter()
             if next_ckpt is not None and self.model.step >= next_ckpt:
