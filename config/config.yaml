@@ -80,7 +80,7 @@ impact:                         # protocol step 4 (docs/study.md §3)
   drop_gap_mm: 50.0             # paper §3.2: 5 cm above the column top
   free_flight_skip: true        # advance the free flight analytically to 1 mm above contact
   rebuild_clearance_mm: 1.0     # a grain in flight rebuilds the neighbour list after half its clearance (up to this), not half the skin
-  max_time_s: auto              # safety cap after first contact: auto = 6 L0/v0 + 50 transit times; a number = explicit cap (truncated run)
+  max_time_s: auto              # safety cap after first contact: auto = 20 L0/v0 + 50 transit times; a number = explicit cap (truncated run)
   rest_velocity_m_s: 0.005      # main cluster "at rest": its fastest free ball slower than this
   post_zero_transit_times: 20.0 # after zero velocity: at most max(this x elastic transit time, ...
   post_zero_loading_fraction: 0.1 # ... this x loading time) unless separated and at rest first

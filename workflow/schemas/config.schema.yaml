@@ -289,7 +289,7 @@ properties:
       max_time_s:
         description: >-
           Safety cap on simulated time after first contact, s. "auto" (default) derives it from
-          the physics (soilimpact.stages.impact.run.auto_max_time_s: 6 L0/v0 + 50 elastic transit times of
+          the physics (soilimpact.stages.impact.run.auto_max_time_s: 20 L0/v0 + 50 elastic transit times of
           the column) and a run that reaches it fails with a message saying what to raise; a
           number > 0 is an explicit cap: the run stops there and its outputs say so (truncated,
           a quick look).

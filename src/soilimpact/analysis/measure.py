@@ -116,7 +116,7 @@ DEFINITIONS = {
                    "explicit impact.max_time_s)",
     "truncated": "true when the run stopped at an explicit impact.max_time_s before its end",
     "max_time_s": "the safety cap on simulated time after first contact that applied, s",
-    "max_time_auto": "true when max_time_s was derived (6 L0/v0 + 50 elastic transit times)",
+    "max_time_auto": "true when max_time_s was derived (20 L0/v0 + 50 elastic transit times)",
     "elastic_transit_time_s": "L0 / c, c = d sqrt(kn/m) of a chain of mean balls: the "
                               "column's elastic transit time (an estimate), s",
     "post_zero_transit_times": "the post-zero window in elastic transit times (config)",

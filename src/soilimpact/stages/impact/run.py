@@ -35,10 +35,12 @@ REST_FORCE_FRACTION = 1e-2  # ... if its largest unbalanced force also exceeds t
                           # fraction of a mean grain's weight (forces ~0: ratio meaningless)
 # The automatic safety cap on simulated time after first contact (impact.max_time_s: auto):
 # a column without strength is swept at a decaying speed (theory.speed_thrown_aside: the
-# crossing takes (e - 1) L0/v0 when the impactor weighs as much as the column), a strong one
-# bounces within a few elastic transit times. Generous on both, so that only a run that has
-# gone wrong reaches it.
-CAP_LENGTH_TIMES = 6.0        # ... this many L0 / v0
+# crossing takes (e - 1) L0/v0 when the impactor weighs as much as the column), then the
+# impactor coasts through the last grain layer at a few mm/s, a time that does not shrink
+# with v0 (the study's column: zero velocity 0.58 s after contact at 1 m/s, 3.9 L0/v0; 0.70 s
+# at 3 m/s, 13.8 L0/v0); a strong one bounces within a few elastic transit times. Generous
+# on all of these, so that only a run that has gone wrong reaches it.
+CAP_LENGTH_TIMES = 20.0       # ... this many L0 / v0
 CAP_TRANSIT_TIMES = 50.0      # ... plus this many elastic transit times of the column
 #: defaults of the impact keys a library caller may leave out (config.yaml names them all)
 IMPACT_DEFAULTS = {"max_time_s": "auto", "post_zero_transit_times": 20.0,
