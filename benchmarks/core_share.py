@@ -31,7 +31,9 @@ def worker(steps, share_dir):
     model = bench.workload_model(pos, rad, bench.WORKLOADS["W2"]["box_m"])
     sim = bench.workload_simulation(model, threads=None)     # threads: the policy's
     sim.sort_balls()
-    sim.cycle(20)                                   # compiled before the clock starts
+    for threads in (2, 1):                          # both kernels loaded before the clock
+        sim.set_threads(threads)                    # starts (the same bits either way)
+        sim.cycle(10)
     spec = core_share_spec(share_dir, 2) if share_dir else ""
     t0 = time.perf_counter()
     with share_idle_cores(1, spec):

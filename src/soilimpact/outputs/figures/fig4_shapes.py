@@ -36,6 +36,9 @@ TOP_MARGIN = 1.1
 #: grains are drawn at their true size, but no smaller than this fraction of the frame's
 #: width (a 2 mm grain in a 440 mm frame would be a pixel)
 MIN_DRAWN_FRACTION = 0.007
+#: Fig. 4's common frame holds MASS_IN_FRAME of the mass in this share of its panels (the
+#: others count what lies beyond it in their titles)
+FIG4_PANELS_HELD = 0.5
 
 
 def read_state(path, label: str) -> dict | None:
@@ -68,16 +71,20 @@ def _weighted_quantile(x, w, q):
 
 
 def column_frame(states, d0_mm, length0_mm, mass_fraction=MASS_IN_FRAME,
-                 max_aspect=MAX_PANEL_ASPECT):
+                 max_aspect=MAX_PANEL_ASPECT, states_held=1.0):
     """(half width, top) in mm of the side view common to ``states`` (dicts with pos_m,
-    radius_m in m): wide enough for ``mass_fraction`` of the column's mass in every state
-    (radial reach of the balls, mass ~ r^3), for 1.3 d0, and for a panel no taller than
-    ``max_aspect`` widths; from the floor to TOP_MARGIN L0."""
+    radius_m in m): wide enough for ``mass_fraction`` of the column's mass (radial reach of
+    the balls, mass ~ r^3) in the share ``states_held`` of the states (1: every state, the
+    frames of one animation; Fig. 4 holds it in the typical panel, FIG4_PANELS_HELD, so that
+    one impact whose grains flew far does not shrink every column to a strip), for 1.3 d0,
+    and for a panel no taller than ``max_aspect`` widths; from the floor to TOP_MARGIN L0."""
     top = TOP_MARGIN * length0_mm
+    reaches = [_weighted_quantile((np.hypot(s["pos_m"][:, 0], s["pos_m"][:, 1])
+                                   + s["radius_m"]) * 1e3, s["radius_m"] ** 3, mass_fraction)
+               for s in states]
     half = 0.65 * (d0_mm or 0.0)
-    for s in states:
-        reach = (np.hypot(s["pos_m"][:, 0], s["pos_m"][:, 1]) + s["radius_m"]) * 1e3
-        half = max(half, _weighted_quantile(reach, s["radius_m"] ** 3, mass_fraction))
+    if reaches:
+        half = max(half, float(np.quantile(reaches, states_held, method="higher")))
     half = max(half, top / (2 * max_aspect))
     return float(half), float(top)
 
@@ -172,7 +179,7 @@ def plot_fig4(zero_velocity: Sequence[dict | None], residual: Sequence[dict | No
     if not L0 and present:
         L0 = max(float(np.max(s["pos_m"][:, 2] + s["radius_m"])) * 1e3 for s in present)
     L0 = L0 or 1.0
-    half, top = column_frame(present, d0, L0)
+    half, top = column_frame(present, d0, L0, states_held=FIG4_PANELS_HELD)
     in_frame = []
     for s in present:
         x, z, _, disp = side_projection(s)
