@@ -60,6 +60,14 @@ def test_a_killed_job_counts_no_core(tmp_path, two_cpus):
     a.close()
 
 
+def test_a_job_that_ends_while_counted_is_not_re_created(tmp_path, two_cpus, monkeypatch):
+    a = CoreShare(tmp_path, cores=2, job_id="a")
+    gone = tmp_path / f"job-{a.host}-gone-1.lock"    # listed, then removed by its job
+    monkeypatch.setattr(type(a.dir), "glob", lambda self, pattern: iter([gone, a._job_path]))
+    assert a.threads() == 2 and not gone.exists()
+    a.close()
+
+
 def test_a_job_in_another_process_is_seen(tmp_path, two_cpus):
     """flock between processes: the child's job takes its core, ours gives the lent one back."""
     a = CoreShare(tmp_path, cores=2, job_id="a")

@@ -67,10 +67,12 @@ def _variant_table_params(names):
 
 # ---- scheduling: the longest jobs first (Snakemake's priority), so that after the packing
 # the last core is not left waiting on one long job. Estimated minutes on one core at
-# paper scale (docs/results/README.md, the run of 4595ed8): an impact of a column without
-# strength lasts ~ L0 / v0 (the sweep: 7.8 min at 1 m/s, 3.6 at 2 m/s); a confined
-# compression test 11 - 13 min (5 and 20 kPa), the unconfined one ~4 min (it fails
-# early), its rate check at rate_check_speed_factor times the platen speed less again.
+# paper scale (docs/results/README.md, the run of d4188b8): the sweep of a column
+# without strength lasts ~ L0 / v0 (8.4 min at 1 m/s, 3.7 at 2 m/s), but the impactor's
+# coast through the last grain layer, which no estimate foresees, can add minutes at any
+# v0 (10.3 min at 3 m/s); a confined compression test 10 - 12 min (5 and 20 kPa), the
+# unconfined one ~3 min (it fails early), its rate check at rate_check_speed_factor
+# times the platen speed less again.
 IMPACT_MINUTES_AT_1_M_S = 8.0
 CONFINED_TEST_MINUTES = 13.0
 UNCONFINED_TEST_FRACTION = 0.3

@@ -30,9 +30,10 @@ rule impact:
     priority: impact_priority
     threads: 1
     resources:
-        # measured: ~0.2 GB; 5 - 30 min per velocity on one core (~ 1 / v0) for the
-        # 5225-ball column and the 4326-pebble impactor run to zero velocity and the residual
-        # state (docs/results/README.md); ci (464 balls, 600 pebbles): 0.26 GB, ~1-2 min.
+        # measured: ~0.2 GB; 2.6 - 10.3 min per velocity on one core for the 5225-ball
+        # column and the 4326-pebble impactor run to zero velocity and the residual state
+        # (docs/results/README.md; not ~ 1 / v0: the impactor's coast through the last grain
+        # layer takes up to 0.6 s at any v0); ci (464 balls, 600 pebbles): 0.26 GB, ~1-2 min.
         # Scaled with the bodies (balls + pebbles); a retried job (SLURM: cancelled,
         # preempted, out of time) gets `attempt` times as much and resumes its checkpoint.
         mem_mb=lambda wc, attempt: (

@@ -71,7 +71,7 @@ class CoreShare:
                 total += self.own
                 continue
             try:
-                with open(path, "a") as f:
+                with open(path) as f:               # read only: never re-creates one
                     try:
                         fcntl.flock(f, fcntl.LOCK_SH | fcntl.LOCK_NB)
                     except BlockingIOError:       # held: a running job
