@@ -89,14 +89,12 @@ class CoreShare:
         free = max(self.cores - self.owned_cores(), 0)
         for k in [k for k in self._lent if k >= free]:
             self._give_back(k)
-        want = min(self.max_threads - self.own, free)
+        want = max(min(self.max_threads - self.own, free), 0)
         for k in range(free):
             if len(self._lent) >= want:
                 break
             if k not in self._lent:
                 self._borrow(k)
-        while len(self._lent) > max(want, 0):
-            self._give_back(max(self._lent))
         return self.own + len(self._lent)
 
     def _borrow(self, k):
